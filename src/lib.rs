@@ -1,0 +1,23 @@
+//! # tmpc — tailored MPC for differential-drive mobile robots
+//!
+//! An implementation of M. Schulze Darup and K. Worthmann, *Tailored MPC for mobile robots with
+//! very short prediction horizons*: the exact zero-order-hold model (6)/(7) of the unicycle, the
+//! exactly integrated stage cost (8), the sets U, D, X, E and the auxiliary point g of Lemma 1,
+//! the four-step terminal maneuver of Lemma 2, the terminal cost via `l_phi` and `beta`, the
+//! optimal control problem (18) over `N + 4` steps with terminal equality, an SQP solver whose QP
+//! subproblems are solved by Clarabel, and the MPC feedback (19) with a certified fallback that
+//! keeps the value decrease (25) at every nominal step.
+//!
+//! Variables of one step are ordered `(x1, x2, x3, u1, u2)`: position, heading, forward speed,
+//! turn rate.
+#![warn(missing_docs)]
+
+mod cost;
+mod error;
+mod model;
+mod sets;
+
+pub use cost::*;
+pub use error::*;
+pub use model::*;
+pub use sets::*;

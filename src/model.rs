@@ -1,0 +1,318 @@
+//! The robot and the exact zero-order-hold discretization of the unicycle (1), eqs. (2), (6), (7).
+//!
+//! Variables of one step are ordered `z = (x1, x2, x3, u1, u2)`; Jacobians are 3x5 (or split into
+//! the 3x3 state part and the 3x2 input part) and Hessians are 5x5.
+//!
+//! The closed form (6) divides by `u2`; we use the equivalent form (see ERRATA)
+//! `xi(t) = x + (t u1 sinc(t u2/2) cos(x3 + t u2/2), t u1 sinc(t u2/2) sin(x3 + t u2/2), t u2)`,
+//! which is exact for every `u2` including 0 (limit (7)), and evaluate `sinc` by its Taylor series
+//! near 0 so that values and derivatives stay exact and smooth there.
+
+use crate::error::{check_all_finite, check_positive, Result};
+use nalgebra::{Matrix2x5, Matrix3, Matrix3x2, Matrix3x5, Matrix5, Vector2, Vector3, Vector5};
+
+/// Robot state `x = (x1, x2, x3)`: position in the plane and heading (rad).
+pub type State = Vector3<f64>;
+/// Robot input `u = (u1, u2)`: forward speed (m/s) and turn rate (rad/s).
+pub type Input = Vector2<f64>;
+
+/// Below this |argument|, `sinc` and its derivatives are evaluated by their Taylor series
+/// (truncation error < 1e-19 there); above it, by the closed forms, whose cancellation error
+/// is then below 1e-14 relative.
+const SINC_SERIES_BELOW: f64 = 0.5;
+
+/// Differential-drive robot: wheel diameter `d`, track width `b` and wheel-speed limit
+/// `omega_max` (rad/s), as in (2) and (4).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Robot {
+    wheel_diameter: f64,
+    track_width: f64,
+    omega_max: f64,
+}
+
+impl Robot {
+    /// Create a robot.
+    ///
+    /// # Errors
+    /// Any argument that is not finite and strictly positive.
+    ///
+    /// # Example
+    /// ```
+    /// let robot = tmpc::Robot::new(0.1, 0.1, 5.0).unwrap();
+    /// let w = robot.wheel_speeds(&tmpc::Input::new(0.1, 0.0));
+    /// assert!((w[0] - 2.0).abs() < 1e-15 && (w[1] - 2.0).abs() < 1e-15);
+    /// ```
+    pub fn new(wheel_diameter: f64, track_width: f64, omega_max: f64) -> Result<Self> {
+        check_positive("wheel_diameter", wheel_diameter)?;
+        check_positive("track_width", track_width)?;
+        check_positive("omega_max", omega_max)?;
+        Ok(Self {
+            wheel_diameter,
+            track_width,
+            omega_max,
+        })
+    }
+
+    /// Wheel diameter `d` (m).
+    pub fn wheel_diameter(&self) -> f64 {
+        self.wheel_diameter
+    }
+    /// Track width `b` (m).
+    pub fn track_width(&self) -> f64 {
+        self.track_width
+    }
+    /// Wheel angular speed limit `omega_max` (rad/s).
+    pub fn omega_max(&self) -> f64 {
+        self.omega_max
+    }
+
+    /// (2): wheel angular speeds `(omega_1, omega_2)` (left, right) of the input `u`.
+    pub fn wheel_speeds(&self, u: &Input) -> Vector2<f64> {
+        let (d, b) = (self.wheel_diameter, self.track_width);
+        Vector2::new((2.0 * u[0] - b * u[1]) / d, (2.0 * u[0] + b * u[1]) / d)
+    }
+
+    /// Inverse of (2): the input `u` that produces the wheel speeds `omega = (omega_1, omega_2)`.
+    pub fn input_from_wheel_speeds(&self, omega: &Vector2<f64>) -> Input {
+        let (d, b) = (self.wheel_diameter, self.track_width);
+        Input::new(
+            d * (omega[0] + omega[1]) / 4.0,
+            d * (omega[1] - omega[0]) / (2.0 * b),
+        )
+    }
+}
+
+/// `sinc(a) = sin(a)/a` (1 at 0) and its first two derivatives.
+pub fn sinc_d2(a: f64) -> (f64, f64, f64) {
+    if a.abs() < SINC_SERIES_BELOW {
+        // sinc(a) = sum_k c_k a^(2k) with c_k = (-1)^k / (2k+1)!, differentiated term by term.
+        let a2 = a * a;
+        let (mut s, mut s1, mut s2) = (1.0, 0.0, 0.0);
+        let mut c = 1.0; // c_k
+        let mut p = 1.0; // a^(2k-2)
+        for k in 1..8 {
+            let kk = 2.0 * k as f64;
+            c /= -kk * (kk + 1.0);
+            s += c * p * a2;
+            s1 += c * kk * p * a;
+            s2 += c * kk * (kk - 1.0) * p;
+            p *= a2;
+        }
+        (s, s1, s2)
+    } else {
+        let (sn, cs) = a.sin_cos();
+        let s = sn / a;
+        let s1 = (a * cs - sn) / (a * a);
+        let s2 = ((2.0 - a * a) * sn - 2.0 * a * cs) / (a * a * a);
+        (s, s1, s2)
+    }
+}
+
+/// `tanc(a) = tan(a)/a` (1 at 0) and its first two derivatives, for |a| < pi/2.
+///
+/// Computed as `sinc(a) / cos(a)`, which is free of cancellation at every `a`.
+pub fn tanc_d2(a: f64) -> (f64, f64, f64) {
+    let (s, s1, s2) = sinc_d2(a);
+    let (sn, cs) = a.sin_cos();
+    let sec = 1.0 / cs;
+    let tan = sn * sec;
+    let t = s * sec;
+    let t1 = sec * (s1 + s * tan);
+    let t2 = sec * (s2 + 2.0 * tan * s1 + s * (tan * tan + sec * sec));
+    (t, t1, t2)
+}
+
+/// Value, Jacobian and (optionally) Hessians of a planar "polar offset"
+/// `P(z) = (x1, x2) + rho (cos theta, sin theta)` with `rho = k u1 F(m u2)` and
+/// `theta = x3 + n u2`, where `F` is `sinc` (for xi of (6)) or `tanc` (for g of (12)).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PolarEval {
+    pub value: Vector2<f64>,
+    pub jac: Matrix2x5<f64>,
+    pub hess: [Matrix5<f64>; 2],
+}
+
+/// Which function `F` a polar offset uses.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Profile {
+    Sinc,
+    Tanc,
+}
+
+/// Evaluate a polar offset; `with_hessian = false` leaves the Hessians zero.
+#[inline]
+pub(crate) fn polar_offset(
+    x: &State,
+    u: &Input,
+    k: f64,
+    m: f64,
+    n: f64,
+    profile: Profile,
+    with_hessian: bool,
+) -> PolarEval {
+    let arg = m * u[1];
+    let (fv, f1, f2) = match profile {
+        Profile::Sinc => sinc_d2(arg),
+        Profile::Tanc => tanc_d2(arg),
+    };
+    let rho = k * u[0] * fv;
+    let theta = x[2] + n * u[1];
+    let (s, c) = theta.sin_cos();
+    let value = Vector2::new(x[0] + rho * c, x[1] + rho * s);
+
+    // gradients of rho and theta with respect to z = (x1, x2, x3, u1, u2)
+    let drho = Vector5::new(0.0, 0.0, 0.0, k * fv, k * u[0] * f1 * m);
+    let dth = Vector5::new(0.0, 0.0, 1.0, 0.0, n);
+    let mut jac = Matrix2x5::zeros();
+    jac[(0, 0)] = 1.0;
+    jac[(1, 1)] = 1.0;
+    for j in 0..5 {
+        jac[(0, j)] += c * drho[j] - rho * s * dth[j];
+        jac[(1, j)] += s * drho[j] + rho * c * dth[j];
+    }
+
+    let mut hess = [Matrix5::zeros(); 2];
+    if with_hessian {
+        let mut h_rho = Matrix5::zeros();
+        h_rho[(3, 4)] = k * f1 * m;
+        h_rho[(4, 3)] = k * f1 * m;
+        h_rho[(4, 4)] = k * u[0] * f2 * m * m;
+        let cross = drho * dth.transpose() + dth * drho.transpose();
+        let tt = dth * dth.transpose();
+        hess[0] = h_rho * c - cross * s - tt * (rho * c);
+        hess[1] = h_rho * s + cross * c - tt * (rho * s);
+    }
+    PolarEval { value, jac, hess }
+}
+
+/// (6)/(7): the state reached after time `t` from `x` under the constant input `u`.
+///
+/// # Example
+/// ```
+/// use tmpc::{xi, Input, State};
+/// // straight line (u2 = 0), limit (7)
+/// let x = xi(2.0, &State::new(0.0, 0.0, 0.0), &Input::new(0.5, 0.0));
+/// assert!((x[0] - 1.0).abs() < 1e-15 && x[1].abs() < 1e-15);
+/// ```
+pub fn xi(t: f64, x: &State, u: &Input) -> State {
+    let p = polar_offset(x, u, t, 0.5 * t, 0.5 * t, Profile::Sinc, false).value;
+    State::new(p[0], p[1], x[2] + t * u[1])
+}
+
+/// First- and second-order derivatives of `xi(t, ., .)` with respect to `z = (x, u)`.
+#[derive(Debug, Clone, Copy)]
+pub struct XiDerivatives {
+    /// `xi(t, x, u)`.
+    pub value: State,
+    /// 3x5 Jacobian with respect to `(x1, x2, x3, u1, u2)`.
+    pub jac: Matrix3x5<f64>,
+    /// Hessians of the first two components (the third is linear); zero unless requested.
+    pub hess: [Matrix5<f64>; 2],
+}
+
+/// `xi(t, x, u)` with its Jacobian and, if `with_hessian`, the Hessians of its components.
+pub fn xi_derivatives(t: f64, x: &State, u: &Input, with_hessian: bool) -> XiDerivatives {
+    let p = polar_offset(x, u, t, 0.5 * t, 0.5 * t, Profile::Sinc, with_hessian);
+    let mut jac = Matrix3x5::zeros();
+    jac.fixed_view_mut::<2, 5>(0, 0).copy_from(&p.jac);
+    jac[(2, 2)] = 1.0;
+    jac[(2, 4)] = t;
+    XiDerivatives {
+        value: State::new(p.value[0], p.value[1], x[2] + t * u[1]),
+        jac,
+        hess: p.hess,
+    }
+}
+
+/// The exact discrete-time model `f(x, u) = xi(dt, x, u)` of the sampled-data system.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Discretization {
+    dt: f64,
+}
+
+impl Discretization {
+    /// Sampling period `dt` (s).
+    ///
+    /// # Errors
+    /// `dt` not finite or not strictly positive.
+    pub fn new(dt: f64) -> Result<Self> {
+        check_positive("dt", dt)?;
+        Ok(Self { dt })
+    }
+
+    /// The sampling period.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// `f(x, u) = xi(dt, x, u)`.
+    pub fn f(&self, x: &State, u: &Input) -> State {
+        xi(self.dt, x, u)
+    }
+
+    /// `f(x, u)` and its Jacobians `(df/dx (3x3), df/du (3x2))`.
+    pub fn f_jacobians(&self, x: &State, u: &Input) -> (State, Matrix3<f64>, Matrix3x2<f64>) {
+        let d = xi_derivatives(self.dt, x, u, false);
+        (
+            d.value,
+            d.jac.fixed_view::<3, 3>(0, 0).into_owned(),
+            d.jac.fixed_view::<3, 2>(0, 3).into_owned(),
+        )
+    }
+
+    /// Simulate a sequence of inputs from `x0`; returns `inputs.len() + 1` states.
+    pub fn rollout(&self, x0: &State, inputs: &[Input]) -> Vec<State> {
+        let mut xs = Vec::with_capacity(inputs.len() + 1);
+        xs.push(*x0);
+        for u in inputs {
+            let next = self.f(xs.last().expect("non-empty"), u);
+            xs.push(next);
+        }
+        xs
+    }
+}
+
+/// Check that a state has finite entries.
+pub(crate) fn check_state(name: &'static str, x: &State) -> Result<()> {
+    check_all_finite(name, x.as_slice())
+}
+
+/// Check that an input has finite entries.
+pub(crate) fn check_input(name: &'static str, u: &Input) -> Result<()> {
+    check_all_finite(name, u.as_slice())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sinc_series_matches_closed_form_at_the_switch() {
+        for &a in &[0.49, 0.4999999, -0.4999] {
+            let (s, s1, s2) = sinc_d2(a);
+            let (sn, cs) = f64::sin_cos(a);
+            assert!((s - sn / a).abs() < 1e-15);
+            assert!((s1 - (a * cs - sn) / (a * a)).abs() < 1e-14);
+            assert!((s2 - ((2.0 - a * a) * sn - 2.0 * a * cs) / (a * a * a)).abs() < 1e-13);
+        }
+        assert_eq!(sinc_d2(0.0), (1.0, 0.0, -1.0 / 3.0));
+    }
+
+    #[test]
+    fn sinc_derivatives_match_finite_differences() {
+        for &a in &[1e-9, 1e-4, 0.3, 0.5, 0.7, 1.5, 2.9, -1.2] {
+            let h = 1e-6;
+            let (_, s1, s2) = sinc_d2(a);
+            let fd1 = (sinc_d2(a + h).0 - sinc_d2(a - h).0) / (2.0 * h);
+            let fd2 = (sinc_d2(a + h).1 - sinc_d2(a - h).1) / (2.0 * h);
+            assert!((s1 - fd1).abs() < 1e-9, "a={a}");
+            assert!((s2 - fd2).abs() < 1e-9, "a={a}");
+            let (_, t1, t2) = tanc_d2(a.clamp(-1.4, 1.4));
+            let b = a.clamp(-1.4, 1.4);
+            let fd1 = (tanc_d2(b + h).0 - tanc_d2(b - h).0) / (2.0 * h);
+            let fd2 = (tanc_d2(b + h).1 - tanc_d2(b - h).1) / (2.0 * h);
+            assert!((t1 - fd1).abs() < 1e-7 * (1.0 + t1.abs()), "b={b}");
+            assert!((t2 - fd2).abs() < 1e-7 * (1.0 + t2.abs()), "b={b}");
+        }
+    }
+}

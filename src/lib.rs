@@ -12,12 +12,24 @@
 //! turn rate.
 #![warn(missing_docs)]
 
+mod controller;
 mod cost;
 mod error;
+mod maneuver;
 mod model;
+mod ocp;
 mod sets;
+mod simulation;
+mod sqp;
+mod theory;
 
+pub use controller::*;
 pub use cost::*;
 pub use error::*;
+pub use maneuver::*;
 pub use model::*;
+pub use ocp::*;
 pub use sets::*;
+pub use simulation::*;
+pub use sqp::*;
+pub use theory::*;

@@ -1,0 +1,431 @@
+"""Figures 3 and 4 of the paper, from plain arrays.
+
+The functions here take numpy arrays and dicts, never :mod:`tmpc` objects, so
+they work (and are tested) without the compiled extension. They draw on a
+:class:`matplotlib.figure.Figure` rendered by the Agg canvas and never touch
+:mod:`matplotlib.pyplot`, so they change no global backend state and need no
+display.
+
+A *trace* is a mapping describing one closed loop (one initial state, one
+horizon) with the keys
+
+``case`` : int
+    1-based index of the initial state; selects the colour.
+``N`` : int
+    Prediction horizon; selects the line style (the smallest horizon solid, the
+    next dashed, then dotted and dash-dotted).
+``predicted_x`` : array of shape (N + 5, 3)
+    Optimal prediction at ``k = 0`` (figure 3 (a)).
+``x`` : array of shape (K + 1, 3)
+    Closed-loop states (figure 3 (b)).
+``value`` : array of shape (K + 1,)
+    ``V_N(x_k)`` along the loop (figure 4 (a)).
+``wheel_speeds`` : array of shape (K, 2)
+    ``omega_1, omega_2`` of (2) for the applied inputs (figure 4 (b)).
+
+Each function only reads the keys it needs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Polygon
+
+__all__ = [
+    "LINESTYLES",
+    "horizon_styles",
+    "plot_fig3",
+    "plot_fig4",
+    "robot_triangle",
+]
+
+#: Line styles given to the horizons in increasing order (paper: N=1 solid, N=5 dashed).
+LINESTYLES: tuple[str, ...] = ("-", "--", ":", "-.")
+#: Resolution of the written PNG files.
+DPI: int = 150
+
+
+def _color(case: int) -> str:
+    """Colour of a case (matplotlib's default cycle ``C0``, ``C1``, ...)."""
+    return f"C{(int(case) - 1) % 10}"
+
+
+def horizon_styles(horizons: Sequence[int]) -> dict[int, str]:
+    """Map horizons to line styles, the smallest first.
+
+    Parameters
+    ----------
+    horizons : sequence of int
+        Horizons present in the traces (duplicates allowed).
+
+    Returns
+    -------
+    dict
+        ``{N: linestyle}``; with ``(1, 5)``: ``{1: "-", 5: "--"}``.
+    """
+    hs = sorted({int(n) for n in horizons})
+    return {n: LINESTYLES[i % len(LINESTYLES)] for i, n in enumerate(hs)}
+
+
+def robot_triangle(pose: Sequence[float], size: float) -> np.ndarray:
+    """Vertices of an isosceles triangle depicting the robot at ``pose``.
+
+    Parameters
+    ----------
+    pose : sequence of 3 floats
+        ``(x1, x2, x3)``: position [m] and heading [rad].
+    size : float
+        Length of the triangle from the rear edge to the tip [m].
+
+    Returns
+    -------
+    ndarray of shape (3, 2)
+        Tip (pointing along the heading), rear left, rear right. The position is
+        at 40 % of the length from the rear edge.
+    """
+    p = np.asarray(pose, dtype=float)
+    fwd = np.array([np.cos(p[2]), np.sin(p[2])])
+    left = np.array([-fwd[1], fwd[0]])
+    c = p[:2]
+    return np.array(
+        [
+            c + 0.6 * size * fwd,
+            c - 0.4 * size * fwd + 0.35 * size * left,
+            c - 0.4 * size * fwd - 0.35 * size * left,
+        ]
+    )
+
+
+def _array(trace: Mapping[str, Any], key: str, ncols: int | None) -> np.ndarray:
+    """Read ``trace[key]`` as a float array with ``ncols`` columns (1-D if None)."""
+    if key not in trace:
+        raise ValueError(
+            f"trace of case {trace.get('case')} N={trace.get('N')} lacks {key!r}"
+        )
+    a = np.asarray(trace[key], dtype=float)
+    ok = a.ndim == 1 if ncols is None else (a.ndim == 2 and a.shape[1] == ncols)
+    if not ok or a.shape[0] == 0:
+        want = "(n,)" if ncols is None else f"(n, {ncols})"
+        raise ValueError(
+            f"trace[{key!r}] must have shape {want} with n >= 1, got {a.shape}"
+        )
+    return a
+
+
+def _check_traces(traces: Sequence[Mapping[str, Any]]) -> None:
+    """Reject an empty list and traces without ``case``/``N``."""
+    if len(traces) == 0:
+        raise ValueError("no traces to plot")
+    for t in traces:
+        if "case" not in t or "N" not in t:
+            raise ValueError("every trace needs the keys 'case' and 'N'")
+
+
+def _label(case: int, case_labels: Mapping[int, str] | None) -> str:
+    """Legend label of a case."""
+    if case_labels and case in case_labels:
+        return case_labels[case]
+    return f"case {case}"
+
+
+def _draw_robot(
+    ax: Axes, pose: np.ndarray, size: float, color: str, filled: bool, zorder: float = 3
+) -> None:
+    """Draw the robot triangle at ``pose``: filled, or hollow with a coloured edge."""
+    ax.add_patch(
+        Polygon(
+            robot_triangle(pose, size),
+            closed=True,
+            facecolor=color if filled else "white",
+            edgecolor=color,
+            linewidth=0.8,
+            alpha=0.85,
+            zorder=zorder,
+        )
+    )
+
+
+def _draw_scene(
+    ax: Axes, workspace: np.ndarray, target: np.ndarray, size: float
+) -> None:
+    """Draw the workspace polygon and the target pose, fix limits and aspect."""
+    closed = np.vstack([workspace, workspace[:1]])
+    ax.plot(closed[:, 0], closed[:, 1], color="black", linewidth=1.2, zorder=1)
+    ax.add_patch(
+        Polygon(
+            robot_triangle(target, 1.6 * size),
+            closed=True,
+            facecolor="none",
+            edgecolor="black",
+            linewidth=1.2,
+            zorder=4,
+        )
+    )
+    ax.plot(target[0], target[1], marker="*", color="black", markersize=11, zorder=5)
+    lo, hi = workspace.min(axis=0), workspace.max(axis=0)
+    pad = 0.06 * float(np.max(hi - lo))
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel(r"$x_1$ [m]")
+    ax.set_ylabel(r"$x_2$ [m]")
+    ax.grid(True, linewidth=0.3, alpha=0.5)
+
+
+def _legend_handles(
+    cases: Sequence[int],
+    styles: Mapping[int, str],
+    case_labels: Mapping[int, str] | None,
+) -> list[Line2D]:
+    """Legend entries: one colour per case, one line style per horizon."""
+    handles = [
+        Line2D([], [], color=_color(c), linewidth=2.0, label=_label(c, case_labels))
+        for c in cases
+    ]
+    handles += [
+        Line2D([], [], color="black", linestyle=ls, linewidth=1.4, label=f"N = {n}")
+        for n, ls in styles.items()
+    ]
+    handles.append(
+        Line2D(
+            [],
+            [],
+            color="black",
+            marker="*",
+            linestyle="none",
+            markersize=10,
+            label="target x*",
+        )
+    )
+    return handles
+
+
+def plot_fig3(
+    path: str | Path,
+    traces: Sequence[Mapping[str, Any]],
+    *,
+    workspace: np.ndarray,
+    target: Sequence[float],
+    robot_every: int = 10,
+    robot_size: float = 0.16,
+    case_labels: Mapping[int, str] | None = None,
+) -> Path:
+    """Write figure 3: (a) predicted trajectories at ``k = 0``, (b) closed loops.
+
+    In (a) the robot is drawn at every state of the prediction (``N + 4`` steps
+    after the initial state); in (b) every ``robot_every`` steps. Colours tell the
+    cases apart, line styles the horizons (the smallest solid, the next dashed);
+    the robot is drawn filled for the smallest horizon and hollow otherwise.
+
+    Parameters
+    ----------
+    path : str or Path
+        PNG file to write.
+    traces : sequence of mapping
+        Traces with the keys ``case``, ``N``, ``predicted_x`` and ``x`` (see the
+        module docstring).
+    workspace : ndarray of shape (n, 2)
+        Vertices of the workspace polygon ``C`` in order.
+    target : sequence of 3 floats
+        Target pose ``x*``.
+    robot_every : int, default 10
+        Robot drawing interval in (b), in steps.
+    robot_size : float, default 0.16
+        Drawn robot length [m].
+    case_labels : mapping, optional
+        ``{case: label}`` for the legend.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    ValueError
+        On missing keys or wrongly shaped arrays.
+    """
+    _check_traces(traces)
+    ws = np.asarray(workspace, dtype=float)
+    if ws.ndim != 2 or ws.shape[1] != 2 or ws.shape[0] < 3:
+        raise ValueError(
+            f"workspace must have shape (n, 2) with n >= 3, got {ws.shape}"
+        )
+    tgt = np.asarray(target, dtype=float)
+    if tgt.shape != (3,):
+        raise ValueError(f"target must have shape (3,), got {tgt.shape}")
+    if robot_every < 1:
+        raise ValueError(f"robot_every must be >= 1, got {robot_every}")
+    styles = horizon_styles([t["N"] for t in traces])
+    first = min(styles)
+
+    fig = Figure(figsize=(12.0, 6.4), layout="constrained")
+    ax_a, ax_b = fig.subplots(1, 2)
+    for ax in (ax_a, ax_b):
+        _draw_scene(ax, ws, tgt, robot_size)
+    for t in traces:
+        case, n = int(t["case"]), int(t["N"])
+        color, ls, filled = _color(case), styles[n], n == first
+        pred = _array(t, "predicted_x", 3)
+        ax_a.plot(
+            pred[:, 0], pred[:, 1], color=color, linestyle=ls, linewidth=1.5, zorder=2
+        )
+        for pose in pred:
+            _draw_robot(ax_a, pose, robot_size, color, filled)
+        x = _array(t, "x", 3)
+        ax_b.plot(x[:, 0], x[:, 1], color=color, linestyle=ls, linewidth=1.5, zorder=2)
+        for pose in x[::robot_every]:
+            _draw_robot(ax_b, pose, robot_size, color, filled)
+    ax_a.set_title("(a) predicted trajectories at k = 0 (robot at every step)")
+    ax_b.set_title(f"(b) closed-loop trajectories (robot every {robot_every} steps)")
+    cases = sorted({int(t["case"]) for t in traces})
+    fig.legend(
+        handles=_legend_handles(cases, styles, case_labels),
+        loc="outside lower center",
+        ncol=min(6, len(cases) + len(styles) + 1),
+        frameon=False,
+    )
+    out = Path(path)
+    fig.savefig(out, dpi=DPI)
+    return out
+
+
+def plot_fig4(
+    path: str | Path,
+    traces: Sequence[Mapping[str, Any]],
+    *,
+    omega_max: float,
+    case_labels: Mapping[int, str] | None = None,
+) -> Path:
+    """Write figure 4: (a) ``V_N`` along the closed loops, (b) wheel speeds.
+
+    (a) has two panels, linear and logarithmic ``V_N(x_k)``; non-positive values
+    are left out of the log panel. Colours tell the cases apart, line styles the
+    horizons. (b) has one panel per case (rows) and horizon (columns) with
+    ``omega_1`` solid and ``omega_2`` dotted, drawn as the piecewise-constant
+    signals they are, and the limits ``+-omega_max``.
+
+    Parameters
+    ----------
+    path : str or Path
+        PNG file to write.
+    traces : sequence of mapping
+        Traces with the keys ``case``, ``N``, ``value`` and ``wheel_speeds``
+        (see the module docstring).
+    omega_max : float
+        Wheel speed bound [1/s], drawn as limit lines.
+    case_labels : mapping, optional
+        ``{case: label}`` for legends and panel titles.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    ValueError
+        On missing keys, wrongly shaped arrays, or two traces with the same case
+        and horizon.
+    """
+    _check_traces(traces)
+    if not omega_max > 0:
+        raise ValueError(f"omega_max must be positive, got {omega_max}")
+    styles = horizon_styles([t["N"] for t in traces])
+    cases = sorted({int(t["case"]) for t in traces})
+    hs = sorted(styles)
+    grid: dict[tuple[int, int], Mapping[str, Any]] = {}
+    for t in traces:
+        key = (int(t["case"]), int(t["N"]))
+        if key in grid:
+            raise ValueError(f"two traces for case {key[0]} and N = {key[1]}")
+        grid[key] = t
+
+    fig = Figure(figsize=(12.0, 3.4 + 2.0 * len(cases)), layout="constrained")
+    outer = fig.add_gridspec(2, 1, height_ratios=[1.5, 1.0 * len(cases)])
+    top = outer[0].subgridspec(1, 2)
+    ax_lin = fig.add_subplot(top[0, 0])
+    ax_log = fig.add_subplot(top[0, 1])
+    for t in traces:
+        case, n = int(t["case"]), int(t["N"])
+        v = _array(t, "value", None)
+        k = np.arange(v.size)
+        kw: dict[str, Any] = {
+            "color": _color(case),
+            "linestyle": styles[n],
+            "linewidth": 1.5,
+        }
+        ax_lin.plot(k, v, **kw)
+        ax_log.plot(k, np.where(v > 0, v, np.nan), **kw)
+    ax_log.set_yscale("log")
+    ax_lin.set_title(r"(a) optimal value $V_N(x_k)$")
+    ax_log.set_title(r"(a) optimal value $V_N(x_k)$, log scale")
+    for ax in (ax_lin, ax_log):
+        ax.set_xlabel("k")
+        ax.set_ylabel(r"$V_N(x_k)$")
+        ax.grid(True, linewidth=0.3, alpha=0.5)
+    ax_lin.legend(handles=_legend_handles(cases, styles, case_labels)[:-1], fontsize=8)
+
+    bottom = outer[1].subgridspec(len(cases), len(hs))
+    first_ax: Axes | None = None
+    w_peak = 0.0  # widen the shared y-range if a run exceeds the limit lines
+    for i, case in enumerate(cases):
+        for j, n in enumerate(hs):
+            ax = fig.add_subplot(bottom[i, j], sharex=first_ax, sharey=first_ax)
+            first_ax = first_ax or ax
+            ax.axhline(omega_max, color="0.4", linewidth=0.9, linestyle="--")
+            ax.axhline(-omega_max, color="0.4", linewidth=0.9, linestyle="--")
+            ax.set_title(f"(b) {_label(case, case_labels)}, N = {n}", fontsize=9)
+            ax.grid(True, linewidth=0.3, alpha=0.5)
+            if j == 0:
+                ax.set_ylabel(r"$\omega_{1,2}$ [1/s]")
+            if i == len(cases) - 1:
+                ax.set_xlabel("k")
+            t = grid.get((case, n))
+            if t is None:
+                ax.text(
+                    0.5, 0.5, "no run", ha="center", va="center", transform=ax.transAxes
+                )
+                continue
+            w = _array(t, "wheel_speeds", 2)
+            w_peak = max(w_peak, float(np.nanmax(np.abs(w), initial=0.0)))
+            edges = np.arange(w.shape[0] + 1)
+            color = _color(case)
+            ax.stairs(
+                w[:, 0], edges, color=color, linestyle="-", linewidth=1.4, baseline=None
+            )
+            ax.stairs(
+                w[:, 1], edges, color=color, linestyle=":", linewidth=1.8, baseline=None
+            )
+    if first_ax is not None:
+        lim = max(1.2 * omega_max, 1.05 * w_peak)
+        first_ax.set_ylim(-lim, lim)
+        fig.legend(
+            handles=[
+                Line2D([], [], color="black", linestyle="-", label=r"$\omega_1$"),
+                Line2D(
+                    [],
+                    [],
+                    color="black",
+                    linestyle=":",
+                    linewidth=1.8,
+                    label=r"$\omega_2$",
+                ),
+                Line2D(
+                    [], [], color="0.4", linestyle="--", label=r"$\pm\omega_{\max}$"
+                ),
+            ],
+            ncol=3,
+            loc="outside lower center",
+            frameon=False,
+        )
+    out = Path(path)
+    fig.savefig(out, dpi=DPI)
+    return out

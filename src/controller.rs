@@ -1,0 +1,532 @@
+//! The MPC feedback law (19) with warm start and a certified fallback.
+//!
+//! * [`Controller::solve`] is a cold solve of OCP (18): a multistart from every Lemma 2 variant
+//!   of the guess (24) and from guesses that already travel along each maneuver's path during
+//!   the first `N` steps at the wheel-speed limit (full and half speed); the best feasible
+//!   result wins.
+//! * [`Controller::step`] returns `mu(x) = u*_0`. If the measured state is the one predicted at
+//!   the previous step (within [`ControllerSettings::nominal_tolerance`]), the *candidate* is the
+//!   previous sequence shifted by one step with the split of the proof of Theorem 6 (if `u_N ∉ U`
+//!   it is replaced by `alpha u_N`, `(1 - alpha) u_N` with `alpha u_N ∈ ∂U`), which is feasible
+//!   by construction. Otherwise the candidate is the cheapest Lemma 2 guess (24) from the
+//!   measured state. The SQP is warm-started from the candidate; its result is applied only if
+//!   its rollout with the exact model is feasible (within [`ControllerSettings::accept_tolerance`])
+//!   and not more expensive than the candidate, otherwise the candidate is applied. So an
+//!   admissible input is returned for every state in X∩E, and at nominal steps
+//!   `V(x_{k+1}) <= cost(candidate)`.
+//! * Remark 3: a heading outside E is brought into E by a shift of `2 pi j` (the robot's pose is
+//!   the same); reported in [`StepReport::heading_shift`]. Can be turned off.
+
+use crate::error::{check_all_finite, Error, Result};
+use crate::maneuver::{guess_24, maneuvers, Maneuver};
+use crate::model::{Input, State};
+use crate::ocp::{Ocp, OcpSpec, SequenceEval};
+use crate::sets::SET_TOL;
+use crate::sqp::{SqpReport, SqpSettings, SqpSolver, SqpStatus};
+use crate::theory::{constants, Constants};
+use std::f64::consts::PI;
+use std::time::{Duration, Instant};
+
+/// Controller settings.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ControllerSettings {
+    /// SQP settings.
+    pub sqp: SqpSettings,
+    /// Remark 3: shift headings outside E by a multiple of `2 pi` (default true). When false, a
+    /// state outside E is an error.
+    pub normalize_heading: bool,
+    /// A measured state within this max-norm distance of the predicted one counts as nominal
+    /// (the shifted sequence is then feasible by construction).
+    pub nominal_tolerance: f64,
+    /// Largest constraint violation (rollout with the exact model) accepted for an applied
+    /// sequence; the terminal equality is measured in the max-norm.
+    pub accept_tolerance: f64,
+    /// Fractions of the wheel-speed limit used by the path-following multistart guesses.
+    pub multistart_speeds: [f64; 2],
+}
+
+impl Default for ControllerSettings {
+    fn default() -> Self {
+        Self {
+            sqp: SqpSettings::default(),
+            normalize_heading: true,
+            nominal_tolerance: 1e-6,
+            accept_tolerance: 1e-8,
+            multistart_speeds: [1.0, 0.5],
+        }
+    }
+}
+
+impl ControllerSettings {
+    /// Check every field.
+    ///
+    /// # Errors
+    /// Invalid SQP settings or tolerances that are not finite and positive.
+    pub fn validate(&self) -> Result<()> {
+        self.sqp.validate()?;
+        crate::error::check_positive("nominal_tolerance", self.nominal_tolerance)?;
+        crate::error::check_positive("accept_tolerance", self.accept_tolerance)?;
+        for s in self.multistart_speeds {
+            if !(s > 0.0 && s <= 1.0) {
+                return Err(Error::InvalidArgument {
+                    name: "multistart_speeds",
+                    reason: format!("fractions must lie in (0, 1], got {s}"),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Which sequence a step applied.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StepPath {
+    /// The SQP result (feasible and no more expensive than the candidate).
+    Sqp,
+    /// The certified candidate (shifted sequence or guess (24)).
+    Fallback,
+    /// A cold multistart solve (first step, or after [`Controller::reset`]).
+    Cold,
+}
+
+impl StepPath {
+    /// `"sqp"`, `"fallback"` or `"cold"`.
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            StepPath::Sqp => "sqp",
+            StepPath::Fallback => "fallback",
+            StepPath::Cold => "cold",
+        }
+    }
+}
+
+/// Result of a cold solve of OCP (18).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Solution {
+    /// Optimal inputs (`N + 4`).
+    pub inputs: Vec<Input>,
+    /// Their rollout with the exact model (`N + 5` states, headings in the caller's frame).
+    pub states: Vec<State>,
+    /// `V_N(x0)`: cost of the sequence.
+    pub cost: f64,
+    /// Largest constraint violation of the rollout.
+    pub max_violation: f64,
+    /// Report of the SQP run that produced the sequence.
+    pub sqp: SqpReport,
+    /// Starts tried and how many converged.
+    pub starts: usize,
+    /// Converged starts.
+    pub converged_starts: usize,
+    /// Total SQP iterations over all starts.
+    pub total_iterations: usize,
+    /// Wall time of the whole multistart.
+    pub solve_time: Duration,
+    /// Heading shift of Remark 3 applied to the start (`2 pi j`).
+    pub heading_shift: f64,
+}
+
+/// What one call of [`Controller::step`] did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepReport {
+    /// The applied input `mu(x)`.
+    pub input: Input,
+    /// Cost of the applied sequence (the value `V_N(x)` the controller certifies).
+    pub value: f64,
+    /// Cost of the certified candidate.
+    pub candidate_cost: f64,
+    /// Which sequence was applied.
+    pub path: StepPath,
+    /// Whether the measured state was the predicted one.
+    pub nominal: bool,
+    /// The SQP run of this step.
+    pub sqp: SqpReport,
+    /// Largest constraint violation of the applied sequence (rollout).
+    pub max_violation: f64,
+    /// Heading shift of Remark 3 (`2 pi j`).
+    pub heading_shift: f64,
+    /// Wall time of the step.
+    pub solve_time: Duration,
+    /// Whether `beta >= q/r` (Lemma 5 / Theorem 6).
+    pub beta_satisfies_theorem: bool,
+}
+
+/// The tailored MPC controller: OCP (18), its SQP solver and the feedback law (19).
+pub struct Controller {
+    ocp: Ocp,
+    settings: ControllerSettings,
+    solver: SqpSolver,
+    constants: Constants,
+    have_plan: bool,
+    plan_u: Vec<Input>,
+    plan_x: Vec<State>,
+    cand_u: Vec<Input>,
+    cand_x: Vec<State>,
+    trial_x: Vec<State>,
+    last: Option<StepReport>,
+}
+
+impl Controller {
+    /// Build a controller.
+    ///
+    /// # Errors
+    /// Invalid specification or settings (see [`Ocp::new`], [`ControllerSettings::validate`]).
+    pub fn new(spec: OcpSpec, settings: ControllerSettings) -> Result<Self> {
+        settings.validate()?;
+        let ocp = Ocp::new(spec)?;
+        let s = ocp.spec();
+        let constants = constants(&s.robot, &s.workspace, &s.target, &s.q, &s.r)?;
+        let solver = SqpSolver::new(&ocp, settings.sqp)?;
+        let m = ocp.steps();
+        Ok(Self {
+            settings,
+            solver,
+            constants,
+            have_plan: false,
+            plan_u: vec![Input::zeros(); m],
+            plan_x: vec![State::zeros(); m + 1],
+            cand_u: vec![Input::zeros(); m],
+            cand_x: vec![State::zeros(); m + 1],
+            trial_x: vec![State::zeros(); m + 1],
+            last: None,
+            ocp,
+        })
+    }
+
+    /// The OCP.
+    pub fn ocp(&self) -> &Ocp {
+        &self.ocp
+    }
+    /// The settings.
+    pub fn settings(&self) -> &ControllerSettings {
+        &self.settings
+    }
+    /// Replace the settings.
+    ///
+    /// # Errors
+    /// Invalid settings.
+    pub fn set_settings(&mut self, settings: ControllerSettings) -> Result<()> {
+        settings.validate()?;
+        self.solver.set_settings(settings.sqp)?;
+        self.settings = settings;
+        Ok(())
+    }
+    /// The constants r, q, beta_min of (21).
+    pub fn constants(&self) -> &Constants {
+        &self.constants
+    }
+    /// Forget the warm start: the next [`Controller::step`] solves cold.
+    pub fn reset(&mut self) {
+        self.have_plan = false;
+        self.last = None;
+    }
+    /// Report of the last step.
+    pub fn last_step(&self) -> Option<&StepReport> {
+        self.last.as_ref()
+    }
+    /// The sequence applied at the last step (`N + 4` inputs) and its predicted states
+    /// (`N + 5`, in the frame of the last measured state), if any.
+    pub fn plan(&self) -> Option<(&[Input], &[State])> {
+        if self.have_plan {
+            Some((&self.plan_u, &self.plan_x))
+        } else {
+            None
+        }
+    }
+
+    /// Validate a measured state and bring its heading into E (Remark 3). Returns the state in
+    /// the OCP frame and the shift `2 pi j` that was subtracted.
+    fn normalize(&self, name: &'static str, x: &State) -> Result<(State, f64)> {
+        check_all_finite(name, x.as_slice())?;
+        self.ocp
+            .workspace()
+            .check_point(name, &x.xy(), SET_TOL)?;
+        let c = self.ocp.target()[2];
+        let mut shift = 0.0;
+        // only headings outside E are shifted (a heading exactly at x3* ± pi stays as it is)
+        if self.settings.normalize_heading && (x[2] - c).abs() > PI + SET_TOL {
+            let j = ((x[2] - c) / (2.0 * PI)).round();
+            shift = 2.0 * PI * j;
+        }
+        let xs = State::new(x[0], x[1], x[2] - shift);
+        self.ocp.check_start(name, &xs, SET_TOL)?;
+        Ok((xs, shift))
+    }
+
+    /// Cold solve of OCP (18) from `x0` (multistart). Does not change the warm start.
+    ///
+    /// # Errors
+    /// `x0` not finite, outside X, or (with heading normalization off) outside E.
+    pub fn solve(&mut self, x0: &State) -> Result<Solution> {
+        let (xs, shift) = self.normalize("x0", x0)?;
+        let mut sol = self.multistart(&xs)?;
+        for x in sol.states.iter_mut() {
+            x[2] += shift;
+        }
+        sol.heading_shift = shift;
+        Ok(sol)
+    }
+
+    /// Initial guesses of the multistart from `x` (in the OCP frame), each feasible.
+    pub fn initial_guesses(&self, x: &State) -> Result<Vec<Vec<Input>>> {
+        let ocp = &self.ocp;
+        let n = ocp.horizon();
+        let ms = lemma2(ocp, x)?;
+        let mut guesses = Vec::with_capacity(ms.len() * 3);
+        for m in &ms {
+            guesses.push(guess_24(x, n, m));
+            for &speed in &self.settings.multistart_speeds {
+                if let Some(g) = self.path_guess(x, m, speed) {
+                    guesses.push(g);
+                }
+            }
+        }
+        Ok(guesses)
+    }
+
+    /// Follow the path of maneuver `m` for the first `N` steps at `speed` times the largest
+    /// admissible rates of U∩D, then finish with the cheapest Lemma 2 maneuver from there.
+    fn path_guess(&self, x: &State, m: &Maneuver, speed: f64) -> Option<Vec<Input>> {
+        let ocp = &self.ocp;
+        let dt = ocp.model().dt();
+        let uset = ocp.input_set();
+        let max_turn = speed * (uset.limit() / uset.track_width()).min(ocp.turn_rate_set().max_turn_rate());
+        let max_speed = speed * 0.5 * uset.limit();
+        // segments (is_rotation, amount) from the maneuver's inputs, merged
+        let mut segs: Vec<(bool, f64)> = Vec::with_capacity(4);
+        for u in &m.inputs {
+            let (rot, amount) = if u[0] == 0.0 { (true, u[1] * dt) } else { (false, u[0] * dt) };
+            if amount == 0.0 {
+                continue;
+            }
+            match segs.last_mut() {
+                Some((r, a)) if *r == rot => *a += amount,
+                _ => segs.push((rot, amount)),
+            }
+        }
+        let mut inputs = Vec::with_capacity(ocp.steps());
+        let mut xk = *x;
+        let mut seg = 0;
+        for _ in 0..ocp.horizon() {
+            while seg < segs.len() && segs[seg].1 == 0.0 {
+                seg += 1;
+            }
+            let u = if seg < segs.len() {
+                let (rot, rem) = segs[seg];
+                let cap = if rot { max_turn } else { max_speed } * dt;
+                let step = rem.signum() * rem.abs().min(cap);
+                segs[seg].1 -= step;
+                if segs[seg].1.abs() <= 1e-15 * (1.0 + step.abs()) {
+                    segs[seg].1 = 0.0;
+                }
+                if rot {
+                    Input::new(0.0, step / dt)
+                } else {
+                    Input::new(step / dt, 0.0)
+                }
+            } else {
+                Input::zeros()
+            };
+            inputs.push(u);
+            xk = ocp.model().f(&xk, &u);
+        }
+        let tail = lemma2(ocp, &xk).ok()?;
+        let mut best: Option<(f64, Vec<Input>)> = None;
+        for t in &tail {
+            let mut cand = inputs.clone();
+            cand.extend_from_slice(&t.inputs);
+            let (e, _) = ocp.evaluate(x, &cand).ok()?;
+            if e.max_violation <= self.settings.accept_tolerance
+                && best.as_ref().is_none_or(|(c, _)| e.cost < *c)
+            {
+                best = Some((e.cost, cand));
+            }
+        }
+        best.map(|(_, c)| c)
+    }
+
+    fn multistart(&mut self, x: &State) -> Result<Solution> {
+        let start = Instant::now();
+        let guesses = self.initial_guesses(x)?;
+        let mut best: Option<(SequenceEval, Vec<Input>, SqpReport)> = None;
+        let mut converged = 0;
+        let mut total_iterations = 0;
+        let tol = self.settings.accept_tolerance;
+        for g in &guesses {
+            // the guess itself is feasible: keep it as the fallback
+            let (eg, _) = self.ocp.evaluate(x, g)?;
+            let rep = self.solver.solve(x, g, None);
+            total_iterations += rep.iterations;
+            if rep.status == SqpStatus::Converged {
+                converged += 1;
+            }
+            let e = self
+                .ocp
+                .evaluate_into(x, self.solver.inputs(), &mut self.trial_x);
+            let better = |e: &SequenceEval, best: &Option<(SequenceEval, Vec<Input>, SqpReport)>| {
+                e.max_violation <= tol && best.as_ref().is_none_or(|(b, _, _)| e.cost < b.cost)
+            };
+            if better(&e, &best) {
+                best = Some((e, self.solver.inputs().to_vec(), rep));
+            }
+            if better(&eg, &best) {
+                let mut r = rep;
+                r.status = SqpStatus::NumericalFailure;
+                best = Some((eg, g.clone(), r));
+            }
+        }
+        let (e, inputs, rep) = best.ok_or_else(|| {
+            Error::NoAdmissibleInput("no feasible sequence found from any start".into())
+        })?;
+        let (_, states) = self.ocp.evaluate(x, &inputs)?;
+        Ok(Solution {
+            inputs,
+            states,
+            cost: e.cost,
+            max_violation: e.max_violation,
+            sqp: rep,
+            starts: guesses.len(),
+            converged_starts: converged,
+            total_iterations,
+            solve_time: start.elapsed(),
+            heading_shift: 0.0,
+        })
+    }
+
+    /// Build the shifted candidate of Theorem 6 from the current plan into `cand_u`.
+    fn shift_plan(&mut self) {
+        let n = self.ocp.horizon();
+        let m = self.ocp.steps();
+        let un = self.plan_u[n];
+        let uset = self.ocp.input_set();
+        if uset.contains(&un, SET_TOL) {
+            // (u_1, ..., u_{N+3}, 0)
+            for k in 0..m - 1 {
+                self.cand_u[k] = self.plan_u[k + 1];
+            }
+            self.cand_u[m - 1] = Input::zeros();
+        } else {
+            // (u_1, ..., u_{N-1}, alpha u_N, (1 - alpha) u_N, u_{N+1}, ..., u_{N+3})
+            let alpha = uset.boundary_scaling(&un).unwrap_or(1.0);
+            for k in 0..n - 1 {
+                self.cand_u[k] = self.plan_u[k + 1];
+            }
+            self.cand_u[n - 1] = un * alpha;
+            self.cand_u[n] = un * (1.0 - alpha);
+            for k in n + 1..m {
+                self.cand_u[k] = self.plan_u[k];
+            }
+        }
+    }
+
+    /// The feedback law (19): the first input of the (certified) optimal sequence at `x`.
+    ///
+    /// # Errors
+    /// `x` not finite, outside X, or (with heading normalization off) outside E.
+    pub fn step(&mut self, x: &State) -> Result<Input> {
+        self.step_report(x).map(|r| r.input)
+    }
+
+    /// Like [`Controller::step`], returning the full report.
+    ///
+    /// # Errors
+    /// As [`Controller::step`].
+    pub fn step_report(&mut self, x: &State) -> Result<StepReport> {
+        let start = Instant::now();
+        let (xs, shift) = self.normalize("x", x)?;
+        let tol = self.settings.accept_tolerance;
+        let beta_ok = self.constants.beta_satisfies_theorem(self.ocp.spec().beta);
+        // previous plan, expressed in the current heading frame
+        let nominal = self.have_plan && {
+            let prev_shift = self.last.map(|l| l.heading_shift).unwrap_or(0.0);
+            let mut pred = self.plan_x[1];
+            pred[2] += prev_shift - shift;
+            (pred - xs).amax() <= self.settings.nominal_tolerance
+        };
+        if !self.have_plan {
+            let sol = self.multistart(&xs)?;
+            self.plan_u.copy_from_slice(&sol.inputs);
+            self.plan_x.copy_from_slice(&sol.states);
+            self.have_plan = true;
+            let rep = StepReport {
+                input: sol.inputs[0],
+                value: sol.cost,
+                candidate_cost: sol.cost,
+                path: StepPath::Cold,
+                nominal: false,
+                sqp: sol.sqp,
+                max_violation: sol.max_violation,
+                heading_shift: shift,
+                solve_time: start.elapsed(),
+                beta_satisfies_theorem: beta_ok,
+            };
+            self.last = Some(rep);
+            return Ok(rep);
+        }
+        // certified candidate
+        let cand = if nominal {
+            self.shift_plan();
+            self.ocp.evaluate_into(&xs, &self.cand_u, &mut self.cand_x)
+        } else {
+            let ms = lemma2(&self.ocp, &xs)?;
+            let mut best: Option<SequenceEval> = None;
+            for mv in &ms {
+                let g = guess_24(&xs, self.ocp.horizon(), mv);
+                let e = self.ocp.evaluate_into(&xs, &g, &mut self.trial_x);
+                if best.is_none_or(|b| e.cost < b.cost) {
+                    best = Some(e);
+                    self.cand_u.copy_from_slice(&g);
+                    self.cand_x.copy_from_slice(&self.trial_x);
+                }
+            }
+            best.ok_or_else(|| Error::NoAdmissibleInput("no Lemma 2 maneuver exists".into()))?
+        };
+        // warm start: the candidate when nominal, otherwise the previous plan shifted by one
+        let rep = if nominal {
+            self.solver.solve(&xs, &self.cand_u, Some(&self.cand_x))
+        } else {
+            let m = self.ocp.steps();
+            let mut warm = self.plan_u.clone();
+            warm.rotate_left(1);
+            warm[m - 1] = Input::zeros();
+            self.solver.solve(&xs, &warm, None)
+        };
+        let e = self
+            .ocp
+            .evaluate_into(&xs, self.solver.inputs(), &mut self.trial_x);
+        let use_sqp = e.max_violation <= tol && e.cost <= cand.cost;
+        let (path, value, viol) = if use_sqp {
+            self.plan_u.copy_from_slice(self.solver.inputs());
+            self.plan_x.copy_from_slice(&self.trial_x);
+            (StepPath::Sqp, e.cost, e.max_violation)
+        } else {
+            self.plan_u.copy_from_slice(&self.cand_u);
+            self.plan_x.copy_from_slice(&self.cand_x);
+            (StepPath::Fallback, cand.cost, cand.max_violation)
+        };
+        let report = StepReport {
+            input: self.plan_u[0],
+            value,
+            candidate_cost: cand.cost,
+            path,
+            nominal,
+            sqp: rep,
+            max_violation: viol,
+            heading_shift: shift,
+            solve_time: start.elapsed(),
+            beta_satisfies_theorem: beta_ok,
+        };
+        self.last = Some(report);
+        Ok(report)
+    }
+}
+
+/// Lemma 2 maneuvers of the OCP from `x` (in the OCP frame).
+fn lemma2(ocp: &Ocp, x: &State) -> Result<Vec<Maneuver>> {
+    maneuvers(
+        x,
+        ocp.target(),
+        ocp.model().dt(),
+        ocp.turn_rate_set(),
+        ocp.workspace(),
+    )
+}

@@ -1,0 +1,307 @@
+//! The four-step terminal maneuver of Lemma 2 and the initial guess (24) built from it.
+//!
+//! From any `x̃ ∈ X ∩ E` the robot reaches the target `x*` in four sampling periods with inputs in
+//! D of (11): turn on the spot to a heading `γ_j` that points at the target (forward, `j` even) or
+//! away from it (backward, `j` odd), drive the Euclidean distance `δ = |p* − p̃|` on a straight
+//! line, and turn on the spot to `x3*`. One of the three motions is split into two equal steps so
+//! that there are exactly four; Lemma 2's conditions (28a)/(28b) guarantee that at least one
+//! choice of `j` makes every step admissible.
+//!
+//! [`maneuvers`] returns *every* admissible variant of this construction (all `j`, both
+//! directions, every split), because OCP (18) is non-convex and the best terminal maneuver is not
+//! known in advance (forward vs backward, turning left vs right).
+//!
+//! # Tolerances
+//! Every candidate is rolled out with the exact model `f` of (6) and checked with the set
+//! functions of [`crate::sets`]:
+//! - positions `x_1, .., x_3` and the points `g(x_j, u_j)`, `j = 0..3`, in C up to
+//!   [`SET_TOL`] (metres);
+//! - headings `x_1, .., x_3` in E up to [`SET_TOL`] (rad);
+//! - inputs in D up to `SET_TOL / dt` (rad/s), i.e. each step turns by at most `η π + SET_TOL`;
+//! - `x_4 = x*` up to [`TERMINAL_TOL`] times `max(1, ‖x̃‖∞, ‖x*‖∞)` in every component.
+//!
+//! The arguments are accepted when `x̃` and `x*` are in C up to [`SET_TOL`] and
+//! `|x̃3 − x3*| ≤ π + SET_TOL`.
+
+use crate::error::{check_positive, Error, Result};
+use crate::model::{check_state, Discretization, Input, State};
+use crate::sets::{aux_point_unchecked, HeadingSet, TurnRateSet, Workspace, SET_TOL};
+use nalgebra::Vector2;
+use std::f64::consts::PI;
+
+/// Relative tolerance of the terminal condition (15c) `x_4 = x*` (multiplied by
+/// `max(1, ‖x̃‖∞, ‖x*‖∞)`); the construction reaches `x*` up to a few rounding errors.
+pub const TERMINAL_TOL: f64 = 1e-12;
+
+/// Direction of the straight drive of a Lemma 2 maneuver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Direction {
+    /// `j` even: the heading `γ_j` points at the target and the robot drives forward
+    /// (`u1 = δ/dt ≥ 0`). Also used when `x̃` is already at the target position (`δ = 0`).
+    Forward,
+    /// `j` odd: the heading `γ_j` points away from the target and the robot drives backward
+    /// (`u1 = −δ/dt`).
+    Backward,
+}
+
+/// Which of the three motions of a Lemma 2 maneuver takes two sampling periods.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Split {
+    /// Steps 0 and 1 each turn by `(γ_j − x̃3)/2`, step 2 drives, step 3 turns by `x3* − γ_j`.
+    FirstRotation,
+    /// Step 0 turns by `γ_j − x̃3`, step 1 drives, steps 2 and 3 each turn by `(x3* − γ_j)/2`.
+    LastRotation,
+    /// Step 0 turns by `γ_j − x̃3`, steps 1 and 2 each drive `δ/2`, step 3 turns by `x3* − γ_j`.
+    Drive,
+}
+
+/// One admissible four-step maneuver of Lemma 2 from `x̃` to `x*`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Maneuver {
+    /// `û(t_0), .., û(t_3)`: rotations `(0, Δθ/dt)` and drives `(±δ/dt, 0)` (or `±δ/(2dt)`).
+    pub inputs: [Input; 4],
+    /// `x̂(t_0) = x̃, .., x̂(t_4) ≈ x*`, rolled out with the exact model `f` of (6).
+    pub states: [State; 5],
+    /// Forward (`j` even) or backward (`j` odd) drive.
+    pub direction: Direction,
+    /// Which motion is split into two steps.
+    pub split: Split,
+    /// The driving heading `γ_j = γ_0 + j π` (rad), `γ_0 = atan2(x2* − x̃2, x1* − x̃1)`.
+    pub heading: f64,
+}
+
+/// All admissible Lemma 2 maneuvers from `x_tilde` to `target`.
+///
+/// With `p̃ = (x̃1, x̃2)`, `p* = (x1*, x2*)`, the distance `δ = ‖p* − p̃‖₂` (the proof's δ, with
+/// `+`, see ERRATA) and `γ_0 = atan2(x2* − x̃2, x1* − x̃1) ∈ (−π, π]`, the candidates are
+/// `γ_j = γ_0 + j π` for every `j ∈ Z` with `|γ_j − x3*| ≤ π` (necessary for `x̂(t_2) ∈ E`), each
+/// with the three [`Split`]s. The inputs are
+///
+/// ```text
+/// rotate by Δ1 = γ_j − x̃3:   u = (0, Δ1/dt)        (or twice (0, Δ1/(2dt)))
+/// drive δ along γ_j:         u = (±δ/dt, 0)        (or twice (±δ/(2dt), 0)), + for j even
+/// rotate by Δ2 = x3* − γ_j:  u = (0, Δ2/dt)        (or twice (0, Δ2/(2dt)))
+/// ```
+///
+/// and a candidate is returned iff it satisfies (15a)–(15c) with `û(t_k) ∈ D` and
+/// `g(x̂(t_k), û(t_k)) ∈ C` for all four steps `k = 0..3` (as (18) requires), see the module
+/// tolerances. Every `j` satisfying (28a)/(28b) yields at least one admissible split
+/// (Lemma 2); for `η > 1/2` other `j` can be admissible too and are returned as well.
+/// Duplicates (same inputs, which happens only for `δ = 0`) are removed.
+///
+/// If `p̃ = p*` exactly, `γ` is arbitrary; the candidates are then `γ = x̃3` and `γ = x3*`
+/// (pure rotations), reported as [`Direction::Forward`].
+///
+/// The result is ordered by total turning `|Δ1| + |Δ2|` (ascending), then by `j`, then by split
+/// in the order `FirstRotation, LastRotation, Drive`.
+///
+/// # Errors
+/// - [`Error::InvalidArgument`]: non-finite `x_tilde` or `target`, `dt` not finite and
+///   positive, or `dt` different (relative `1e-12`) from the sampling period `d_set` was built
+///   with.
+/// - [`Error::OutsideSet`]: `x_tilde` or `target` outside X (position outside C by more than
+///   [`SET_TOL`]), or `x_tilde` outside E (`|x̃3 − x3*| > π + SET_TOL`).
+/// - [`Error::NoAdmissibleInput`]: no candidate passes the checks; Lemma 2 rules this out for
+///   valid arguments, so this signals a numerical breakdown.
+///
+/// # Example
+/// ```
+/// use tmpc::{maneuvers, State, TurnRateSet, Workspace};
+/// let c = Workspace::rectangle(-2.0, 2.0, -2.0, 2.0).unwrap();
+/// let d = TurnRateSet::new(0.75, 0.5).unwrap();
+/// let target = State::new(1.5, 1.5, 0.0);
+/// let ms = maneuvers(&State::new(1.5, -1.5, 0.0), &target, 0.5, &d, &c).unwrap();
+/// assert!(!ms.is_empty());
+/// for m in &ms {
+///     assert!((m.states[4] - target).amax() < 1e-12);
+/// }
+/// ```
+pub fn maneuvers(
+    x_tilde: &State,
+    target: &State,
+    dt: f64,
+    d_set: &TurnRateSet,
+    workspace: &Workspace,
+) -> Result<Vec<Maneuver>> {
+    check_state("x_tilde", x_tilde)?;
+    check_state("target", target)?;
+    check_positive("dt", dt)?;
+    // D stores its own dt only through eta pi / dt; recover it and compare.
+    let d_dt = d_set.eta() * PI / d_set.max_turn_rate();
+    if (d_dt - dt).abs() > 1e-12 * dt {
+        return Err(Error::InvalidArgument {
+            name: "dt",
+            reason: format!("{dt} differs from the sampling period {d_dt} of d_set"),
+        });
+    }
+    let p_tilde = Vector2::new(x_tilde[0], x_tilde[1]);
+    let p_star = Vector2::new(target[0], target[1]);
+    workspace.check_point("x_tilde", &p_tilde, SET_TOL)?;
+    workspace.check_point("target", &p_star, SET_TOL)?;
+    let e_set = HeadingSet::new(target[2])?;
+    let dh = (x_tilde[2] - target[2]).abs();
+    if dh > PI + SET_TOL {
+        return Err(Error::OutsideSet {
+            name: "x_tilde",
+            set: "the heading set E of (14)",
+            reason: format!("|x3 - x3*| = {dh} exceeds pi by {:.3e}", dh - PI),
+        });
+    }
+
+    let model = Discretization::new(dt)?;
+    let diff = p_star - p_tilde;
+    let delta = diff.norm();
+    let scale = 1.0_f64.max(x_tilde.amax()).max(target.amax());
+    let check = Checker {
+        model: &model,
+        dt,
+        d_set,
+        e_set: &e_set,
+        workspace,
+        target,
+        terminal_tol: TERMINAL_TOL * scale,
+    };
+
+    // (candidate heading gamma, j) pairs
+    let mut headings: Vec<(f64, i64, Direction)> = Vec::new();
+    if delta == 0.0 {
+        headings.push((x_tilde[2], 0, Direction::Forward));
+        headings.push((target[2], 0, Direction::Forward));
+    } else {
+        let gamma0 = diff[1].atan2(diff[0]);
+        // |gamma0 + j pi - x3*| <= pi (+ tol): j in [(x3* - pi - gamma0)/pi, (x3* + pi - gamma0)/pi]
+        let lo = ((target[2] - PI - SET_TOL - gamma0) / PI).ceil();
+        let hi = ((target[2] + PI + SET_TOL - gamma0) / PI).floor();
+        if lo.is_finite() && hi.is_finite() && hi - lo <= 3.0 {
+            let (lo, hi) = (lo as i64, hi as i64);
+            for j in lo..=hi {
+                let gamma = gamma0 + j as f64 * PI;
+                let dir = if j.rem_euclid(2) == 0 {
+                    Direction::Forward
+                } else {
+                    Direction::Backward
+                };
+                headings.push((gamma, j, dir));
+            }
+        }
+    }
+
+    let mut found: Vec<(f64, i64, usize, Maneuver)> = Vec::new();
+    for &(gamma, j, direction) in &headings {
+        let d1 = gamma - x_tilde[2];
+        let d2 = target[2] - gamma;
+        let sign = match direction {
+            Direction::Forward => 1.0,
+            Direction::Backward => -1.0,
+        };
+        let rot = |a: f64| Input::new(0.0, a / dt);
+        let drive = |s: f64| Input::new(sign * s / dt, 0.0);
+        for (k, split) in [Split::FirstRotation, Split::LastRotation, Split::Drive]
+            .into_iter()
+            .enumerate()
+        {
+            let inputs = match split {
+                Split::FirstRotation => [rot(0.5 * d1), rot(0.5 * d1), drive(delta), rot(d2)],
+                Split::LastRotation => [rot(d1), drive(delta), rot(0.5 * d2), rot(0.5 * d2)],
+                Split::Drive => [rot(d1), drive(0.5 * delta), drive(0.5 * delta), rot(d2)],
+            };
+            if let Some(states) = check.admissible(x_tilde, &inputs) {
+                if found.iter().any(|(.., m)| m.inputs == inputs) {
+                    continue;
+                }
+                found.push((
+                    d1.abs() + d2.abs(),
+                    j,
+                    k,
+                    Maneuver {
+                        inputs,
+                        states,
+                        direction,
+                        split,
+                        heading: gamma,
+                    },
+                ));
+            }
+        }
+    }
+    if found.is_empty() {
+        return Err(Error::NoAdmissibleInput(format!(
+            "no Lemma 2 maneuver passed the set checks from x_tilde = ({}, {}, {}) \
+             (numerical breakdown; Lemma 2 guarantees one)",
+            x_tilde[0], x_tilde[1], x_tilde[2]
+        )));
+    }
+    found.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    Ok(found.into_iter().map(|(.., m)| m).collect())
+}
+
+/// The set checks of (15) for one candidate.
+struct Checker<'a> {
+    model: &'a Discretization,
+    dt: f64,
+    d_set: &'a TurnRateSet,
+    e_set: &'a HeadingSet,
+    workspace: &'a Workspace,
+    target: &'a State,
+    terminal_tol: f64,
+}
+
+impl Checker<'_> {
+    /// Roll out `inputs` from `x0`; the five states if (15a)–(15c), `u ∈ D` and `g ∈ C` hold.
+    fn admissible(&self, x0: &State, inputs: &[Input; 4]) -> Option<[State; 5]> {
+        let mut states = [*x0; 5];
+        for k in 0..4 {
+            let u = &inputs[k];
+            // (11): u in D, with the per-step angle tolerance SET_TOL
+            if !self.d_set.contains(u, SET_TOL / self.dt) {
+                return None;
+            }
+            // (12), (15b): g(x_k, u_k) in C (every u in D is inside the domain of tanc)
+            let g = aux_point_unchecked(self.dt, &states[k], u);
+            if !self.workspace.contains(&g, SET_TOL) {
+                return None;
+            }
+            states[k + 1] = self.model.f(&states[k], u);
+            // (15a): x_{k+1} in X ∩ E (x_4 is checked against x* below)
+            let x = &states[k + 1];
+            if !self.workspace.contains(&Vector2::new(x[0], x[1]), SET_TOL)
+                || !self.e_set.contains(x, SET_TOL)
+            {
+                return None;
+            }
+        }
+        // (15c): x_4 = x*
+        if (states[4] - self.target).amax() <= self.terminal_tol {
+            Some(states)
+        } else {
+            None
+        }
+    }
+}
+
+/// The initial guess (24) of Theorem 6: stay at `x0` for `horizon` steps, then run the maneuver.
+///
+/// Returns the `horizon + 4` inputs `(0, .., 0, û(t_N), .., û(t_{N+3}))` with the maneuver's
+/// inputs last. The zero inputs keep the robot at `x0`, so the sequence is feasible for (18) and
+/// reaches `x*` when `m` was computed from `x̃ = x0` (i.e. `m.states[0] == x0`); `x0` itself is
+/// not needed to build the sequence and is taken to make that contract explicit.
+///
+/// # Example
+/// ```
+/// use tmpc::{guess_24, maneuvers, Discretization, State, TurnRateSet, Workspace};
+/// let c = Workspace::rectangle(-2.0, 2.0, -2.0, 2.0).unwrap();
+/// let d = TurnRateSet::new(0.75, 0.5).unwrap();
+/// let (x0, target) = (State::new(-1.5, 1.5, 1.0), State::new(1.5, 1.5, 0.0));
+/// let m = &maneuvers(&x0, &target, 0.5, &d, &c).unwrap()[0];
+/// let u = guess_24(&x0, 5, m);
+/// let xs = Discretization::new(0.5).unwrap().rollout(&x0, &u);
+/// assert_eq!(u.len(), 9);
+/// assert!((xs[9] - target).amax() < 1e-12);
+/// ```
+pub fn guess_24(x0: &State, horizon: usize, m: &Maneuver) -> Vec<Input> {
+    // (24): the zero inputs hold the robot at x0 = m.states[0]
+    let _ = x0;
+    let mut u = vec![Input::zeros(); horizon];
+    u.extend_from_slice(&m.inputs);
+    u
+}

@@ -1,0 +1,247 @@
+//! The optimal control problem (18): `N + 4` input steps, stage cost `l` for `k < N` and `l_phi`
+//! for the four terminal steps, `u_k ∈ U∩D` for `k < N` and `u_k ∈ D` afterwards, states
+//! `x_1 .. x_{N+3}` in `X∩E`, `g(x_k, u_k) ∈ C` for every step, and `x_{N+4} = x*`.
+
+use crate::cost::{StageCost, StageKind};
+use crate::error::{check_all_finite, check_positive, Error, Result};
+use crate::model::{Discretization, Input, Robot, State};
+use crate::sets::{aux_point_unchecked, HeadingSet, InputSet, TurnRateSet, Workspace, SET_TOL};
+use nalgebra::{Matrix2, Matrix3, Vector2};
+
+/// Largest horizon accepted (the QP grows linearly with it; beyond this it is a typo).
+pub const MAX_HORIZON: usize = 10_000;
+
+/// Everything that defines OCP (18).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OcpSpec {
+    /// The robot (wheel diameter, track width, wheel-speed limit).
+    pub robot: Robot,
+    /// The workspace C.
+    pub workspace: Workspace,
+    /// Target `x*` (must lie in X).
+    pub target: State,
+    /// Sampling period `dt > 0`.
+    pub dt: f64,
+    /// Prediction horizon `N >= 1` (the OCP has `N + 4` steps).
+    pub horizon: usize,
+    /// `eta ∈ [0.5, 1)` of D (11).
+    pub eta: f64,
+    /// State weight `Q` (symmetric positive definite).
+    pub q: Matrix3<f64>,
+    /// Input weight `R` (symmetric positive definite).
+    pub r: Matrix2<f64>,
+    /// Terminal input weight `beta > 0` of `l_phi`.
+    pub beta: f64,
+}
+
+impl OcpSpec {
+    /// The setup of Section VI of the paper with horizon `n`.
+    pub fn paper(horizon: usize) -> Self {
+        Self {
+            robot: Robot::new(0.1, 0.1, 5.0).expect("valid robot"),
+            workspace: Workspace::rectangle(-2.0, 2.0, -2.0, 2.0).expect("valid box"),
+            target: State::new(1.5, 1.5, 0.0),
+            dt: 0.5,
+            horizon,
+            eta: 0.75,
+            q: Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1.0, 0.2)),
+            r: Matrix2::from_diagonal(&Vector2::new(1.5, 0.5)),
+            beta: 10.0,
+        }
+    }
+}
+
+/// A validated OCP (18) with its sets and costs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Ocp {
+    spec: OcpSpec,
+    model: Discretization,
+    u_set: InputSet,
+    d_set: TurnRateSet,
+    e_set: HeadingSet,
+    cost: StageCost,
+}
+
+/// A single-shooting evaluation of an input sequence from a start state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SequenceEval {
+    /// Cost of (18) along the rollout.
+    pub cost: f64,
+    /// Largest constraint violation of (18) along the rollout (input sets, X∩E, g ∈ C, and the
+    /// terminal equality in the max-norm), in the units of each constraint.
+    pub max_violation: f64,
+}
+
+impl Ocp {
+    /// Validate a specification.
+    ///
+    /// # Errors
+    /// Bad parameters (see [`OcpSpec`]), horizon 0 or above [`MAX_HORIZON`], a target outside X.
+    pub fn new(spec: OcpSpec) -> Result<Self> {
+        if spec.horizon == 0 || spec.horizon > MAX_HORIZON {
+            return Err(Error::InvalidArgument {
+                name: "horizon",
+                reason: format!("must be in 1..={MAX_HORIZON}, got {}", spec.horizon),
+            });
+        }
+        check_positive("dt", spec.dt)?;
+        check_positive("beta", spec.beta)?;
+        check_all_finite("target", spec.target.as_slice())?;
+        let model = Discretization::new(spec.dt)?;
+        let d_set = TurnRateSet::new(spec.eta, spec.dt)?;
+        let e_set = HeadingSet::new(spec.target[2])?;
+        let cost = StageCost::new(spec.q, spec.r, spec.dt, spec.beta, spec.target)?;
+        spec.workspace
+            .check_point("target", &spec.target.xy(), SET_TOL)?;
+        Ok(Self {
+            u_set: InputSet::new(&spec.robot),
+            spec,
+            model,
+            d_set,
+            e_set,
+            cost,
+        })
+    }
+
+    /// The specification.
+    pub fn spec(&self) -> &OcpSpec {
+        &self.spec
+    }
+    /// Horizon `N`.
+    pub fn horizon(&self) -> usize {
+        self.spec.horizon
+    }
+    /// Number of input steps `N + 4`.
+    pub fn steps(&self) -> usize {
+        self.spec.horizon + 4
+    }
+    /// The exact discrete-time model.
+    pub fn model(&self) -> &Discretization {
+        &self.model
+    }
+    /// U.
+    pub fn input_set(&self) -> &InputSet {
+        &self.u_set
+    }
+    /// D.
+    pub fn turn_rate_set(&self) -> &TurnRateSet {
+        &self.d_set
+    }
+    /// E.
+    pub fn heading_set(&self) -> &HeadingSet {
+        &self.e_set
+    }
+    /// The workspace C.
+    pub fn workspace(&self) -> &Workspace {
+        &self.spec.workspace
+    }
+    /// The stage costs.
+    pub fn cost(&self) -> &StageCost {
+        &self.cost
+    }
+    /// Target `x*`.
+    pub fn target(&self) -> &State {
+        &self.spec.target
+    }
+    /// Stage kind of step `k`: `l` for `k < N`, `l_phi` for the terminal steps.
+    pub fn stage_kind(&self, k: usize) -> StageKind {
+        if k < self.spec.horizon {
+            StageKind::Regular
+        } else {
+            StageKind::Terminal
+        }
+    }
+
+    /// Check that `x` is in X∩E (finite, position in C, `|x3 - x3*| <= pi`), with `tol`.
+    ///
+    /// # Errors
+    /// [`Error::InvalidArgument`] for NaN/inf, [`Error::OutsideSet`] otherwise.
+    pub fn check_start(&self, name: &'static str, x: &State, tol: f64) -> Result<()> {
+        check_all_finite(name, x.as_slice())?;
+        self.workspace().check_point(name, &x.xy(), tol)?;
+        if !self.e_set.contains(x, tol) {
+            return Err(Error::OutsideSet {
+                name,
+                set: "the heading set E = {|x3 - x3*| <= pi}",
+                reason: format!(
+                    "heading {} differs from the target heading {} by more than pi",
+                    x[2],
+                    self.target()[2]
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// Violation of the step constraints of (18) for input `u` applied at state `x` in step `k`:
+    /// the input sets, and g of (12) in C.
+    pub fn step_violation(&self, k: usize, x: &State, u: &Input) -> f64 {
+        let mut v = self.d_set.violation(u);
+        if k < self.spec.horizon {
+            v = v.max(self.u_set.violation(u));
+        }
+        if (0.5 * self.spec.dt * u[1]).abs() < 0.5 * std::f64::consts::PI {
+            v = v.max(
+                self.workspace()
+                    .violation(&aux_point_unchecked(self.spec.dt, x, u)),
+            );
+        } else {
+            v = f64::INFINITY;
+        }
+        v
+    }
+
+    /// Violation of the state constraint X∩E.
+    pub fn state_violation(&self, x: &State) -> f64 {
+        self.workspace()
+            .violation(&x.xy())
+            .max(self.e_set.violation(x))
+    }
+
+    /// Cost and constraint violation of an input sequence of length `N + 4` applied from `x0`
+    /// (the states are obtained by rolling out the exact model). `states` receives the `N + 5`
+    /// states; it must have that length.
+    pub fn evaluate_into(&self, x0: &State, inputs: &[Input], states: &mut [State]) -> SequenceEval {
+        debug_assert_eq!(inputs.len() + 1, states.len());
+        states[0] = *x0;
+        let mut cost = 0.0;
+        let mut viol: f64 = 0.0;
+        for (k, u) in inputs.iter().enumerate() {
+            let x = states[k];
+            cost += self.cost.value(&x, u, self.stage_kind(k));
+            viol = viol.max(self.step_violation(k, &x, u));
+            states[k + 1] = self.model.f(&x, u);
+            if k + 1 < inputs.len() {
+                viol = viol.max(self.state_violation(&states[k + 1]));
+            }
+        }
+        let terminal = (states[inputs.len()] - self.spec.target).amax();
+        if !cost.is_finite() {
+            viol = f64::INFINITY;
+        }
+        SequenceEval {
+            cost,
+            max_violation: viol.max(terminal),
+        }
+    }
+
+    /// Like [`Ocp::evaluate_into`], allocating the states.
+    ///
+    /// # Errors
+    /// Wrong sequence length or non-finite entries.
+    pub fn evaluate(&self, x0: &State, inputs: &[Input]) -> Result<(SequenceEval, Vec<State>)> {
+        if inputs.len() != self.steps() {
+            return Err(Error::InvalidArgument {
+                name: "inputs",
+                reason: format!("need N + 4 = {} inputs, got {}", self.steps(), inputs.len()),
+            });
+        }
+        check_all_finite("x0", x0.as_slice())?;
+        for u in inputs {
+            check_all_finite("inputs", u.as_slice())?;
+        }
+        let mut states = vec![State::zeros(); inputs.len() + 1];
+        let e = self.evaluate_into(x0, inputs, &mut states);
+        Ok((e, states))
+    }
+}

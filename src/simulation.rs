@@ -1,0 +1,112 @@
+//! Closed-loop simulation (20) of the controller with the exact model, with the check of the
+//! value decrease (25) and a dense continuous-time check of the constraints between samples.
+
+use crate::controller::{Controller, StepPath};
+use crate::error::Result;
+use crate::model::{xi, Input, State};
+use std::time::Duration;
+
+/// Points per sampling period at which the continuous-time trajectory is checked.
+pub const DENSE_SAMPLES_PER_STEP: usize = 64;
+
+/// A simulated closed loop `x_{k+1} = f(x_k, mu(x_k))`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ClosedLoop {
+    /// States `x_0 .. x_K`.
+    pub states: Vec<State>,
+    /// Applied inputs `u_0 .. u_{K-1}`.
+    pub inputs: Vec<Input>,
+    /// `V_N(x_k)` for `k = 0 .. K` (cost of the sequence the controller certified at `x_k`).
+    pub values: Vec<f64>,
+    /// `l(x_k, u_k)`.
+    pub stage_costs: Vec<f64>,
+    /// `V_N(x_k) - l(x_k, u_k) - V_N(x_{k+1})`: non-negative when (25) holds.
+    pub decrease_margins: Vec<f64>,
+    /// Wheel speeds `(omega_1, omega_2)` of (2) of the applied inputs.
+    pub wheel_speeds: Vec<[f64; 2]>,
+    /// Which sequence each step applied.
+    pub paths: Vec<StepPath>,
+    /// Wall time of each step.
+    pub solve_times: Vec<Duration>,
+    /// Largest continuous-time violation of C, E, U and D along the loop, sampled
+    /// [`DENSE_SAMPLES_PER_STEP`] times per step.
+    pub max_violation: f64,
+    /// The prediction at `k = 0`: inputs (`N + 4`) and states (`N + 5`).
+    pub predicted_inputs: Vec<Input>,
+    /// States of the prediction at `k = 0`.
+    pub predicted_states: Vec<State>,
+}
+
+impl ClosedLoop {
+    /// Number of steps where the applied sequence was the certified fallback.
+    pub fn fallbacks(&self) -> usize {
+        self.paths.iter().filter(|p| **p == StepPath::Fallback).count()
+    }
+}
+
+/// Simulate `steps` steps from `x0` (the controller's warm start is reset first).
+///
+/// # Errors
+/// `x0` rejected by [`Controller::step`] (not finite, outside X, ...).
+pub fn simulate(ctrl: &mut Controller, x0: &State, steps: usize) -> Result<ClosedLoop> {
+    ctrl.reset();
+    let robot = ctrl.ocp().spec().robot;
+    let dt = ctrl.ocp().model().dt();
+    let mut cl = ClosedLoop {
+        states: Vec::with_capacity(steps + 1),
+        inputs: Vec::with_capacity(steps),
+        values: Vec::with_capacity(steps + 1),
+        stage_costs: Vec::with_capacity(steps),
+        decrease_margins: Vec::with_capacity(steps),
+        wheel_speeds: Vec::with_capacity(steps),
+        paths: Vec::with_capacity(steps),
+        solve_times: Vec::with_capacity(steps),
+        max_violation: 0.0,
+        predicted_inputs: Vec::new(),
+        predicted_states: Vec::new(),
+    };
+    let mut x = *x0;
+    cl.states.push(x);
+    for k in 0..=steps {
+        let rep = ctrl.step_report(&x)?;
+        cl.values.push(rep.value);
+        if k == 0 {
+            if let Some((u, s)) = ctrl.plan() {
+                cl.predicted_inputs = u.to_vec();
+                cl.predicted_states = s
+                    .iter()
+                    .map(|p| State::new(p[0], p[1], p[2] + rep.heading_shift))
+                    .collect();
+            }
+        }
+        if k == steps {
+            break;
+        }
+        let u = rep.input;
+        let ocp = ctrl.ocp();
+        let l = ocp.cost().l(&State::new(x[0], x[1], x[2] - rep.heading_shift), &u);
+        // dense check of the arc between x_k and x_{k+1}
+        let xs = State::new(x[0], x[1], x[2] - rep.heading_shift);
+        let mut v = ocp.input_set().violation(&u).max(ocp.turn_rate_set().violation(&u));
+        for i in 0..=DENSE_SAMPLES_PER_STEP {
+            let t = dt * i as f64 / DENSE_SAMPLES_PER_STEP as f64;
+            let p = xi(t, &xs, &u);
+            v = v.max(ocp.state_violation(&p));
+        }
+        cl.max_violation = cl.max_violation.max(v);
+        let xn = ocp.model().f(&x, &u);
+        cl.inputs.push(u);
+        cl.stage_costs.push(l);
+        let w = robot.wheel_speeds(&u);
+        cl.wheel_speeds.push([w[0], w[1]]);
+        cl.paths.push(rep.path);
+        cl.solve_times.push(rep.solve_time);
+        cl.states.push(xn);
+        x = xn;
+    }
+    for k in 0..steps {
+        cl.decrease_margins
+            .push(cl.values[k] - cl.stage_costs[k] - cl.values[k + 1]);
+    }
+    Ok(cl)
+}

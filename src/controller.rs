@@ -237,9 +237,7 @@ impl Controller {
     /// the OCP frame and the shift `2 pi j` that was subtracted.
     fn normalize(&self, name: &'static str, x: &State) -> Result<(State, f64)> {
         check_all_finite(name, x.as_slice())?;
-        self.ocp
-            .workspace()
-            .check_point(name, &x.xy(), SET_TOL)?;
+        self.ocp.workspace().check_point(name, &x.xy(), SET_TOL)?;
         let c = self.ocp.target()[2];
         let mut shift = 0.0;
         // only headings outside E are shifted (a heading exactly at x3* ± pi stays as it is)
@@ -289,12 +287,17 @@ impl Controller {
         let ocp = &self.ocp;
         let dt = ocp.model().dt();
         let uset = ocp.input_set();
-        let max_turn = speed * (uset.limit() / uset.track_width()).min(ocp.turn_rate_set().max_turn_rate());
+        let max_turn =
+            speed * (uset.limit() / uset.track_width()).min(ocp.turn_rate_set().max_turn_rate());
         let max_speed = speed * 0.5 * uset.limit();
         // segments (is_rotation, amount) from the maneuver's inputs, merged
         let mut segs: Vec<(bool, f64)> = Vec::with_capacity(4);
         for u in &m.inputs {
-            let (rot, amount) = if u[0] == 0.0 { (true, u[1] * dt) } else { (false, u[0] * dt) };
+            let (rot, amount) = if u[0] == 0.0 {
+                (true, u[1] * dt)
+            } else {
+                (false, u[0] * dt)
+            };
             if amount == 0.0 {
                 continue;
             }
@@ -362,9 +365,10 @@ impl Controller {
             let e = self
                 .ocp
                 .evaluate_into(x, self.solver.inputs(), &mut self.trial_x);
-            let better = |e: &SequenceEval, best: &Option<(SequenceEval, Vec<Input>, SqpReport)>| {
-                e.max_violation <= tol && best.as_ref().is_none_or(|(b, _, _)| e.cost < b.cost)
-            };
+            let better =
+                |e: &SequenceEval, best: &Option<(SequenceEval, Vec<Input>, SqpReport)>| {
+                    e.max_violation <= tol && best.as_ref().is_none_or(|(b, _, _)| e.cost < b.cost)
+                };
             if better(&e, &best) {
                 best = Some((e, self.solver.inputs().to_vec(), rep));
             }
@@ -493,7 +497,9 @@ impl Controller {
         let e = self
             .ocp
             .evaluate_into(&xs, self.solver.inputs(), &mut self.trial_x);
-        let use_sqp = e.max_violation <= tol && e.cost <= cand.cost;
+        // the SQP result is applied when feasible and cheaper (or converged and not more expensive)
+        let use_sqp = e.max_violation <= tol
+            && (e.cost < cand.cost || (rep.status == SqpStatus::Converged && e.cost <= cand.cost));
         let (path, value, viol) = if use_sqp {
             self.plan_u.copy_from_slice(self.solver.inputs());
             self.plan_x.copy_from_slice(&self.trial_x);

@@ -157,14 +157,6 @@ impl StageCost {
         &self.target
     }
 
-    /// Copy with another target (used by the heading normalization of Remark 3).
-    pub(crate) fn with_target(&self, target: State) -> Self {
-        Self {
-            target,
-            ..self.clone()
-        }
-    }
-
     fn input_weight(&self, kind: StageKind) -> f64 {
         match kind {
             StageKind::Regular => self.dt,

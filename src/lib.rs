@@ -23,6 +23,9 @@ mod simulation;
 mod sqp;
 mod theory;
 
+#[cfg(feature = "python")]
+mod python;
+
 pub use controller::*;
 pub use cost::*;
 pub use error::*;

@@ -201,7 +201,12 @@ impl Ocp {
     /// Cost and constraint violation of an input sequence of length `N + 4` applied from `x0`
     /// (the states are obtained by rolling out the exact model). `states` receives the `N + 5`
     /// states; it must have that length.
-    pub fn evaluate_into(&self, x0: &State, inputs: &[Input], states: &mut [State]) -> SequenceEval {
+    pub fn evaluate_into(
+        &self,
+        x0: &State,
+        inputs: &[Input],
+        states: &mut [State],
+    ) -> SequenceEval {
         debug_assert_eq!(inputs.len() + 1, states.len());
         states[0] = *x0;
         let mut cost = 0.0;

@@ -40,7 +40,10 @@ pub struct ClosedLoop {
 impl ClosedLoop {
     /// Number of steps where the applied sequence was the certified fallback.
     pub fn fallbacks(&self) -> usize {
-        self.paths.iter().filter(|p| **p == StepPath::Fallback).count()
+        self.paths
+            .iter()
+            .filter(|p| **p == StepPath::Fallback)
+            .count()
     }
 }
 
@@ -84,10 +87,15 @@ pub fn simulate(ctrl: &mut Controller, x0: &State, steps: usize) -> Result<Close
         }
         let u = rep.input;
         let ocp = ctrl.ocp();
-        let l = ocp.cost().l(&State::new(x[0], x[1], x[2] - rep.heading_shift), &u);
+        let l = ocp
+            .cost()
+            .l(&State::new(x[0], x[1], x[2] - rep.heading_shift), &u);
         // dense check of the arc between x_k and x_{k+1}
         let xs = State::new(x[0], x[1], x[2] - rep.heading_shift);
-        let mut v = ocp.input_set().violation(&u).max(ocp.turn_rate_set().violation(&u));
+        let mut v = ocp
+            .input_set()
+            .violation(&u)
+            .max(ocp.turn_rate_set().violation(&u));
         for i in 0..=DENSE_SAMPLES_PER_STEP {
             let t = dt * i as f64 / DENSE_SAMPLES_PER_STEP as f64;
             let p = xi(t, &xs, &u);

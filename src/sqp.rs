@@ -35,8 +35,7 @@ use crate::ocp::Ocp;
 use crate::sets::{aux_point_derivatives, aux_point_unchecked};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus,
-    SupportedConeT,
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
 use nalgebra::{Matrix2x5, Matrix3x5, Matrix5, SymmetricEigen, Vector2, Vector5};
 use std::f64::consts::PI;
@@ -313,8 +312,8 @@ impl Pattern {
 /// Slot indices of the variable entries of stage k in the constraint matrix.
 #[derive(Debug, Clone)]
 struct StageSlots {
-    dyn_jac: usize,        // 15 entries: rows 3 x cols 5, row-major
-    g_rows: usize,         // nc * 5 entries, row-major
+    dyn_jac: usize, // 15 entries: rows 3 x cols 5, row-major
+    g_rows: usize,  // nc * 5 entries, row-major
 }
 
 /// The QP subproblem data and its Clarabel solver.
@@ -338,10 +337,8 @@ struct Qp {
 #[derive(Debug, Clone, Copy)]
 struct StageEval {
     cost: CostEval,
-    f: State,
     f_jac: Matrix3x5<f64>,
     f_hess: [Matrix5<f64>; 2],
-    g: Vector2<f64>,
     g_jac: Matrix2x5<f64>,
     g_hess: [Matrix5<f64>; 2],
 }
@@ -358,10 +355,10 @@ pub struct SqpSolver {
     w: Vec<f64>,
     w_trial: Vec<f64>,
     d: Vec<f64>,
-    z: Vec<f64>,     // multipliers of the normal QP rows (length rows)
-    grad: Vec<f64>,  // ∇J
-    cons: Vec<f64>,  // constraint values c (eq rows) and h (ineq rows), h <= 0 feasible
-    ad: Vec<f64>,    // A d
+    z: Vec<f64>,    // multipliers of the normal QP rows (length rows)
+    grad: Vec<f64>, // ∇J
+    cons: Vec<f64>, // constraint values c (eq rows) and h (ineq rows), h <= 0 feasible
+    ad: Vec<f64>,   // A d
     stages: Vec<StageEval>,
     x0: State,
     inputs: Vec<Input>,
@@ -425,10 +422,8 @@ impl SqpSolver {
                 gauss_newton: Matrix5::zeros(),
                 hessian: Matrix5::zeros(),
             },
-            f: State::zeros(),
             f_jac: Matrix3x5::zeros(),
             f_hess: [Matrix5::zeros(); 2],
-            g: Vector2::zeros(),
             g_jac: Matrix2x5::zeros(),
             g_hess: [Matrix5::zeros(); 2],
         };
@@ -554,7 +549,13 @@ impl SqpSolver {
             }
         }
         for i in 0..3 {
-            put(&mut a, &mut a_vals, 3 + 3 * lay.m + i, lay.x(lay.m) + i, 1.0);
+            put(
+                &mut a,
+                &mut a_vals,
+                3 + 3 * lay.m + i,
+                lay.x(lay.m) + i,
+                1.0,
+            );
         }
         // elastic slacks: two per dynamics row, one per g row, each with a row -s <= 0
         let mut n = lay.n;
@@ -758,9 +759,6 @@ impl SqpSolver {
                 report.status = SqpStatus::NumericalFailure;
                 break;
             }
-            if std::env::var_os("TMPC_DEBUG").is_some() {
-                eprintln!("it {} cost {cost:.10} viol {viol:.2e} kkt {kkt:.2e} alpha {alpha:.3e} dphi {dphi:.2e} rho {:.2e} el {elastic} qpit {} proj {}", report.iterations, self.rho, outcome.1, self.fallbacks_to_projection);
-            }
             self.w.copy_from_slice(&self.w_trial);
             {
                 let qp = if elastic { &self.eqp } else { &self.qp };
@@ -788,14 +786,6 @@ impl SqpSolver {
         self.states[m] = State::new(self.w[5 * m], self.w[5 * m + 1], self.w[5 * m + 2]);
         report.solve_time = start.elapsed();
         report
-    }
-
-    fn active_qp(&self, elastic: bool) -> &Qp {
-        if elastic {
-            &self.eqp
-        } else {
-            &self.qp
-        }
     }
 
     /// Evaluate cost, constraint values, and (if `derivs`) all derivatives at `self.w`.
@@ -839,10 +829,8 @@ impl SqpSolver {
                 g = gv;
                 self.stages[k] = StageEval {
                     cost: ce,
-                    f: fd.value,
                     f_jac: fd.jac,
                     f_hess: fd.hess,
-                    g: gv,
                     g_jac: gj,
                     g_hess: gh,
                 };
@@ -890,7 +878,11 @@ impl SqpSolver {
     fn violation(&self) -> f64 {
         let mut v: f64 = 0.0;
         for (i, c) in self.cons.iter().enumerate() {
-            let e = if i < self.lay.n_eq { c.abs() } else { c.max(0.0) };
+            let e = if i < self.lay.n_eq {
+                c.abs()
+            } else {
+                c.max(0.0)
+            };
             v = v.max(e);
         }
         if v.is_nan() {
@@ -903,7 +895,11 @@ impl SqpSolver {
     fn l1_infeasibility(&self, cons: &[f64]) -> f64 {
         let mut s = 0.0;
         for (i, c) in cons.iter().enumerate() {
-            s += if i < self.lay.n_eq { c.abs() } else { c.max(0.0) };
+            s += if i < self.lay.n_eq {
+                c.abs()
+            } else {
+                c.max(0.0)
+            };
         }
         s
     }
@@ -1069,12 +1065,17 @@ impl SqpSolver {
                 self.assemble_band(|s, k| s.stages[k].cost.gauss_newton, 0.0);
             }
             HessianMode::ExactProjected => {
-                self.assemble_band(|s, k| project_psd(&s.lagrangian_block(k, use_multipliers)), 0.0);
+                self.assemble_band(
+                    |s, k| project_psd(&s.lagrangian_block(k, use_multipliers)),
+                    0.0,
+                );
             }
             HessianMode::ExactAugmented => {
                 self.aug_rows.clear();
                 if use_multipliers {
-                    let zmax = self.z[self.lay.n_eq..].iter().fold(1.0_f64, |m, v| m.max(*v));
+                    let zmax = self.z[self.lay.n_eq..]
+                        .iter()
+                        .fold(1.0_f64, |m, v| m.max(*v));
                     for row in self.lay.n_eq..self.lay.rows() {
                         if self.z[row] > ACTIVE_MULTIPLIER_REL * zmax {
                             self.aug_rows.push(row);
@@ -1255,12 +1256,7 @@ fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
         let p = qp_csc(&mut qp.p_pat, qp.n, qp.n, &qp.p_slots);
         let a = qp_csc(&mut qp.a_pat, qp.rows, qp.n, &qp.a_slots);
         match DefaultSolver::new(&p, &qp.q, &a, &qp.b, &qp.cones, qp.settings.clone()) {
-            Ok(s) => {
-                if std::env::var_os("TMPC_DEBUG").is_some() {
-                    eprintln!("linsolver {:?} n {} m {}", s.info.linsolver, qp.n, qp.rows);
-                }
-                qp.solver = Some(s)
-            }
+            Ok(s) => qp.solver = Some(s),
             Err(_) => return (QpOutcome::Failed, 0),
         }
     } else {
@@ -1284,7 +1280,9 @@ fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
                 QpOutcome::Failed
             }
         }
-        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => QpOutcome::Infeasible,
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+            QpOutcome::Infeasible
+        }
         _ => QpOutcome::Failed,
     };
     (out, it)

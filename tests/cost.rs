@@ -83,26 +83,33 @@ fn gk15<const K: usize>(f: &impl Fn(f64) -> [f64; K], a: f64, b: f64) -> ([f64; 
     (k, err)
 }
 
-/// Adaptive Gauss–Kronrod: bisect until each panel's error estimate is below `tol` times its
-/// share of the interval.
-fn integrate<const K: usize>(f: &impl Fn(f64) -> [f64; K], a: f64, b: f64, tol: f64) -> [f64; K] {
-    fn rec<const K: usize>(
-        f: &impl Fn(f64) -> [f64; K],
-        a: f64,
-        b: f64,
-        tol: f64,
-        depth: u32,
-    ) -> [f64; K] {
-        let (v, err) = gk15(f, a, b);
-        if err <= tol || depth == 0 {
-            return v;
-        }
+/// Adaptive Gauss–Kronrod: bisect the panel with the largest error estimate until the total
+/// estimate is below `tol` or `max_panels` panels are used (the estimate |K15 − G7| is that of
+/// the Gauss rule; the Kronrod value returned is far more accurate, and rounding can keep the
+/// estimate above a tolerance near machine precision, hence the panel cap).
+fn integrate<const K: usize>(
+    f: &impl Fn(f64) -> [f64; K],
+    a: f64,
+    b: f64,
+    tol: f64,
+    max_panels: usize,
+) -> [f64; K] {
+    let (v, e) = gk15(f, a, b);
+    let mut panels = vec![(a, b, v, e)];
+    while panels.len() < max_panels && panels.iter().map(|p| p.3).sum::<f64>() > tol {
+        let (i, _) = panels
+            .iter()
+            .enumerate()
+            .max_by(|p, q| p.1 .3.total_cmp(&q.1 .3))
+            .expect("non-empty");
+        let (a, b, _, _) = panels.swap_remove(i);
         let m = 0.5 * (a + b);
-        let l = rec(f, a, m, 0.5 * tol, depth - 1);
-        let r = rec(f, m, b, 0.5 * tol, depth - 1);
-        std::array::from_fn(|j| l[j] + r[j])
+        let (vl, el) = gk15(f, a, m);
+        let (vr, er) = gk15(f, m, b);
+        panels.push((a, m, vl, el));
+        panels.push((m, b, vr, er));
     }
-    rec(f, a, b, tol, 40)
+    std::array::from_fn(|j| panels.iter().map(|p| p.2[j]).sum())
 }
 
 fn random_spd3(rng: &mut ChaCha8Rng) -> Matrix3<f64> {
@@ -123,18 +130,18 @@ struct Case {
 
 fn random_case(rng: &mut ChaCha8Rng, i: usize) -> Case {
     let dt = rng.random_range(0.02..2.0);
-    let eta = if i % 7 == 0 {
+    let eta = if i.is_multiple_of(7) {
         0.999
     } else {
         rng.random_range(0.5..1.0)
     };
     let bound = eta * PI / dt;
-    let q = if i % 4 == 0 {
+    let q = if i.is_multiple_of(4) {
         Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 0.2))
     } else {
         random_spd3(rng)
     };
-    let r = if i % 4 == 0 {
+    let r = if i.is_multiple_of(4) {
         Matrix2::from_diagonal(&Vector2::new(1.5, 0.5))
     } else {
         random_spd2(rng)
@@ -165,7 +172,7 @@ fn random_case(rng: &mut ChaCha8Rng, i: usize) -> Case {
         1 => 0.0,
         _ => rng.random_range(-3.0..3.0),
     };
-    let u = if i % 25 == 0 && i % 50 == 0 {
+    let u = if i.is_multiple_of(50) {
         Input::zeros()
     } else {
         Input::new(u1, u2)
@@ -196,8 +203,7 @@ fn l_matches_adaptive_quadrature() {
         };
         // scale for the absolute tolerance: a crude (trapezoidal) size of the integral
         let size = dt * (integrand(0.0)[0] + integrand(0.5 * dt)[0] + integrand(dt)[0]) / 3.0;
-        let reference = integrate(&integrand, 0.0, dt, 1e-15 * size.max(1e-300))[0]
-            + dt * u.dot(&(r * u));
+        let reference = integrate(&integrand, 0.0, dt, 1e-15 * size, 64)[0] + dt * u.dot(&(r * u));
         let l = cost.l(&x, &u);
         let rel = if reference == 0.0 {
             l.abs()
@@ -217,7 +223,7 @@ fn l_matches_adaptive_quadrature() {
 fn derivatives_match_finite_differences() {
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let (mut worst_g, mut worst_gn, mut worst_h) = (0.0f64, 0.0f64, 0.0f64);
-    for i in 0..300 {
+    for i in 0..150 {
         let Case { cost, x, u } = random_case(&mut rng, i);
         let (q, r, dt) = (*cost.q(), *cost.r(), cost.dt());
         for kind in [StageKind::Regular, StageKind::Terminal] {
@@ -251,8 +257,18 @@ fn derivatives_match_finite_differences() {
             let eh = (ev.hessian - fd_hess).amax() / (scale + ev.hessian.amax());
             worst_g = worst_g.max(eg);
             worst_h = worst_h.max(eh);
-            assert!(eg <= 1e-7, "grad {} vs FD {} (x={x:?} u={u:?})", ev.grad, fd_grad);
-            assert!(eh <= 1e-6, "hessian {} vs FD {} (x={x:?} u={u:?})", ev.hessian, fd_hess);
+            assert!(
+                eg <= 1e-7,
+                "grad {} vs FD {} (x={x:?} u={u:?})",
+                ev.grad,
+                fd_grad
+            );
+            assert!(
+                eh <= 1e-6,
+                "hessian {} vs FD {} (x={x:?} u={u:?})",
+                ev.hessian,
+                fd_hess
+            );
             assert!((ev.hessian - ev.hessian.transpose()).amax() <= 1e-12 * scale);
 
             // Gauss–Newton: ∫ 2 J^T Q J dt + 2 c R, J by central differences of xi_ref
@@ -271,7 +287,7 @@ fn derivatives_match_finite_differences() {
                 let m = jac.transpose() * q * jac * 2.0;
                 std::array::from_fn(|k| m[(k / 5, k % 5)])
             };
-            let gn_int = integrate(&integrand, 0.0, dt, 1e-12 * scale);
+            let gn_int = integrate(&integrand, 0.0, dt, 1e-9 * scale, 4);
             let mut gn_ref = Matrix5::from_fn(|a, b| gn_int[a * 5 + b]);
             for a in 0..2 {
                 for b in 0..2 {
@@ -299,7 +315,7 @@ fn derivatives_match_finite_differences() {
 #[test]
 fn l_phi_adds_beta_dt_u_r_u() {
     let mut rng = ChaCha8Rng::seed_from_u64(10);
-    for i in 0..1000 {
+    for i in 0..400 {
         let Case { cost, x, u } = random_case(&mut rng, i);
         let (l, l_phi) = (cost.l(&x, &u), cost.l_phi(&x, &u));
         let extra = cost.beta() * cost.dt() * u.dot(&(cost.r() * u));

@@ -11,8 +11,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
 use tmpc::{
-    aux_point, guess_24, maneuvers, Direction, Discretization, Error, HeadingSet, Input,
-    Maneuver, Split, State, TurnRateSet, Workspace,
+    aux_point, guess_24, maneuvers, Direction, Discretization, Error, HeadingSet, Input, Maneuver,
+    Split, State, TurnRateSet, Workspace,
 };
 
 /// Membership tolerance used by the checks (the crate documents SET_TOL = 1e-9).
@@ -101,14 +101,7 @@ fn random_position(rng: &mut ChaCha8Rng, c: &Workspace, near: &Vector2<f64>) -> 
 }
 
 /// All checks of (15) and of the construction on one maneuver; panics with context.
-fn check_maneuver(
-    m: &Maneuver,
-    x_tilde: &State,
-    target: &State,
-    dt: f64,
-    eta: f64,
-    c: &Workspace,
-) {
+fn check_maneuver(m: &Maneuver, x_tilde: &State, target: &State, dt: f64, eta: f64, c: &Workspace) {
     let ctx = format!("x~={x_tilde:?} x*={target:?} dt={dt} eta={eta} m={m:?}");
     let scale = 1.0f64.max(x_tilde.amax()).max(target.amax());
     let model = Discretization::new(dt).unwrap();
@@ -124,17 +117,30 @@ fn check_maneuver(
     for k in 0..4 {
         let (x, u) = (&m.states[k], &m.inputs[k]);
         // the stored states are the model's rollout
-        assert!((model.f(x, u) - m.states[k + 1]).amax() <= 1e-14 * scale, "{ctx}");
+        assert!(
+            (model.f(x, u) - m.states[k + 1]).amax() <= 1e-14 * scale,
+            "{ctx}"
+        );
         // and agree with the independent closed form
-        assert!((xi_ref(dt, x, u) - m.states[k + 1]).amax() <= 1e-12 * scale, "{ctx}");
+        assert!(
+            (xi_ref(dt, x, u) - m.states[k + 1]).amax() <= 1e-12 * scale,
+            "{ctx}"
+        );
         // (11): u in D
-        assert!(u[1].abs() * dt <= eta * PI + TOL, "step {k} not in D: {ctx}");
+        assert!(
+            u[1].abs() * dt <= eta * PI + TOL,
+            "step {k} not in D: {ctx}"
+        );
         // (12), (15b): g in C, for all four steps as in (18)
         let g = aux_point(dt, x, u).unwrap();
         assert!(in_c(g), "g of step {k} outside C: {ctx}");
         // (15a): x_1..x_3 in X ∩ E (x_4 too, it is x*)
         let x1 = &m.states[k + 1];
-        assert!(in_c(Vector2::new(x1[0], x1[1])), "x_{} outside C: {ctx}", k + 1);
+        assert!(
+            in_c(Vector2::new(x1[0], x1[1])),
+            "x_{} outside C: {ctx}",
+            k + 1
+        );
         assert!(e_set.contains(x1, TOL), "x_{} outside E: {ctx}", k + 1);
         // continuous time: xi(t) in X ∩ E, sampled densely (plain scalars: ~4e6 samples per
         // run in a debug build)
@@ -168,7 +174,10 @@ fn check_maneuver(
     for u in &m.inputs {
         x = xi_ref(dt, &x, u);
     }
-    assert!((x - target).amax() <= 1e-12 * scale, "independent rollout: {ctx}");
+    assert!(
+        (x - target).amax() <= 1e-12 * scale,
+        "independent rollout: {ctx}"
+    );
     // the heading points at (forward) or away from (backward) the target
     let dp = Vector2::new(target[0] - x_tilde[0], target[1] - x_tilde[1]);
     if dp.norm() > 0.0 {
@@ -281,7 +290,13 @@ fn run_case(x_tilde: &State, target: &State, dt: f64, eta: f64, c: &Workspace) -
 #[test]
 fn every_maneuver_satisfies_15_on_thousands_of_states() {
     let mut rng = ChaCha8Rng::seed_from_u64(2);
-    let configs = [(0.5, 0.5), (0.05, 0.75), (1.3, 0.5), (0.2, 0.9), (0.5, 0.999)];
+    let configs = [
+        (0.5, 0.5),
+        (0.05, 0.75),
+        (1.3, 0.5),
+        (0.2, 0.9),
+        (0.5, 0.999),
+    ];
     let (mut cases, mut variants, mut both_dirs) = (0usize, 0usize, 0usize);
     for c in workspaces() {
         for &(dt, eta) in &configs {
@@ -296,8 +311,8 @@ fn every_maneuver_satisfies_15_on_thousands_of_states() {
                         _ => target[2] + rng.random_range(-PI..=PI),
                     };
                     let x_tilde = match i {
-                        2 => target,                                  // at the target
-                        3 => State::new(ps[0], ps[1], h),             // at its position
+                        2 => target,                                   // at the target
+                        3 => State::new(ps[0], ps[1], h),              // at its position
                         4 => State::new(ps[0], ps[1], target[2] + PI), // ... turned around
                         _ => State::new(p[0], p[1], h),
                     };

@@ -7,8 +7,8 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
 use tmpc::{
-    aux_point, aux_point_derivatives, xi, xi_derivatives, Discretization, Error, HeadingSet,
-    Input, InputSet, Robot, State, TurnRateSet, Workspace,
+    aux_point, aux_point_derivatives, xi, xi_derivatives, Discretization, Error, HeadingSet, Input,
+    InputSet, Robot, State, TurnRateSet, Workspace,
 };
 
 /// Classical RK4 on (1), `x' = (u1 cos x3, u1 sin x3, u2)`, with `n` steps over `[0, t]` and
@@ -51,7 +51,7 @@ fn special_turn_rate(rng: &mut ChaCha8Rng, bound: f64, i: usize) -> f64 {
 fn f_matches_rk4_integration() {
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let (mut worst_raw, mut worst_rich) = (0.0f64, 0.0f64);
-    let n_cases = 2000;
+    let n_cases: usize = 2000;
     for i in 0..n_cases {
         let dt = rng.random_range(0.01..2.0);
         let eta = rng.random_range(0.5..1.0);
@@ -60,7 +60,7 @@ fn f_matches_rk4_integration() {
             rng.random_range(-10.0..10.0),
             rng.random_range(-10.0..10.0),
         );
-        let u1 = if i % 50 == 0 {
+        let u1 = if i.is_multiple_of(50) {
             rng.random_range(-50.0..50.0)
         } else {
             rng.random_range(-5.0..5.0)
@@ -69,7 +69,7 @@ fn f_matches_rk4_integration() {
         let f = Discretization::new(dt).unwrap().f(&x, &u);
         // RK4 integrates the position like Simpson's rule (x3 is exact), whose error expands in
         // h^4, h^6, ...: Richardson of n and 2n steps is then O(h^6)
-        let (a, b) = (rk4(dt, &x, &u, 1000), rk4(dt, &x, &u, 2000));
+        let (a, b) = (rk4(dt, &x, &u, 600), rk4(dt, &x, &u, 1200));
         for k in 0..3 {
             let rich = (16.0 * b[k] - a[k]) / 15.0;
             worst_raw = worst_raw.max((f[k] - b[k]).abs());
@@ -82,7 +82,7 @@ fn f_matches_rk4_integration() {
             );
         }
     }
-    println!("f vs RK4 (2000 steps): worst {worst_raw:e}; vs Richardson: worst {worst_rich:e}");
+    println!("f vs RK4 (1200 steps): worst {worst_raw:e}; vs Richardson: worst {worst_rich:e}");
     assert!(worst_raw <= 1e-10);
 }
 
@@ -160,7 +160,10 @@ fn jacobians_of_f_and_g_match_finite_differences() {
                 let an = if c < 3 { a[(r, c)] } else { b[(r, c - 3)] };
                 let err = (an - fd_rc).abs() / (1.0 + an.abs());
                 worst_f = worst_f.max(err);
-                assert!(err <= 1e-7, "df[{r}][{c}]: {an} vs FD {fd_rc} at {x:?} {u:?}");
+                assert!(
+                    err <= 1e-7,
+                    "df[{r}][{c}]: {an} vs FD {fd_rc} at {x:?} {u:?}"
+                );
             }
         }
         let (g, jg, _) = aux_point_derivatives(dt, &x, &u, false);
@@ -179,7 +182,10 @@ fn jacobians_of_f_and_g_match_finite_differences() {
                 let an = jg[(r, c)];
                 let err = (an - fd_rc).abs() / (1.0 + an.abs());
                 worst_g = worst_g.max(err);
-                assert!(err <= 1e-7, "dg[{r}][{c}]: {an} vs FD {fd_rc} at {x:?} {u:?}");
+                assert!(
+                    err <= 1e-7,
+                    "dg[{r}][{c}]: {an} vs FD {fd_rc} at {x:?} {u:?}"
+                );
             }
         }
     }
@@ -193,7 +199,11 @@ fn hessians_of_xi_and_g_match_finite_differences() {
     let (mut worst_xi, mut worst_g) = (0.0f64, 0.0f64);
     for i in 0..600 {
         let (dt, x, u) = random_point_and_input(&mut rng, i, 0.95);
-        let t = if i % 3 == 0 { dt } else { rng.random_range(0.0..dt) };
+        let t = if i.is_multiple_of(3) {
+            dt
+        } else {
+            rng.random_range(0.0..dt)
+        };
         // xi: Hessians of components 0, 1 by differences of the analytic Jacobian
         let d = xi_derivatives(t, &x, &u, true);
         let d0 = xi_derivatives(t, &x, &u, false);
@@ -207,12 +217,14 @@ fn hessians_of_xi_and_g_match_finite_differences() {
         let fd = fd_jacobian(jac_xi, &x, &u, h);
         for comp in 0..2 {
             for r in 0..5 {
-                for c in 0..5 {
+                for (c, &num) in fd[comp * 5 + r].iter().enumerate() {
                     let an = d.hess[comp][(r, c)];
-                    let num = fd[comp * 5 + r][c];
                     let err = (an - num).abs() / (1.0 + an.abs());
                     worst_xi = worst_xi.max(err);
-                    assert!(err <= 1e-6, "xi hess[{comp}][{r},{c}]: {an} vs {num} ({x:?} {u:?})");
+                    assert!(
+                        err <= 1e-6,
+                        "xi hess[{comp}][{r},{c}]: {an} vs {num} ({x:?} {u:?})"
+                    );
                 }
             }
             assert!((d.hess[comp] - d.hess[comp].transpose()).amax() <= 1e-14);
@@ -226,12 +238,14 @@ fn hessians_of_xi_and_g_match_finite_differences() {
         let fd = fd_jacobian(jac_g, &x, &u, h);
         for comp in 0..2 {
             for r in 0..5 {
-                for c in 0..5 {
+                for (c, &num) in fd[comp * 5 + r].iter().enumerate() {
                     let an = hg[comp][(r, c)];
-                    let num = fd[comp * 5 + r][c];
                     let err = (an - num).abs() / (1.0 + an.abs());
                     worst_g = worst_g.max(err);
-                    assert!(err <= 1e-6, "g hess[{comp}][{r},{c}]: {an} vs {num} ({x:?} {u:?})");
+                    assert!(
+                        err <= 1e-6,
+                        "g hess[{comp}][{r},{c}]: {an} vs {num} ({x:?} {u:?})"
+                    );
                 }
             }
         }
@@ -256,7 +270,10 @@ fn wheel_speeds_round_trip_and_define_u() {
         assert!((w[0] - (2.0 * u[0] - b * u[1]) / d).abs() <= 1e-12 * (1.0 + w.amax()));
         assert!((w[1] - (2.0 * u[0] + b * u[1]) / d).abs() <= 1e-12 * (1.0 + w.amax()));
         let back = robot.input_from_wheel_speeds(&w);
-        assert!((back - u).amax() <= 1e-13 * (1.0 + u.amax()), "{u:?} -> {back:?}");
+        assert!(
+            (back - u).amax() <= 1e-13 * (1.0 + u.amax()),
+            "{u:?} -> {back:?}"
+        );
         let w2 = Vector2::new(rng.random_range(-9.0..9.0), rng.random_range(-9.0..9.0));
         let again = robot.wheel_speeds(&robot.input_from_wheel_speeds(&w2));
         assert!((again - w2).amax() <= 1e-13 * (1.0 + w2.amax()));
@@ -264,7 +281,10 @@ fn wheel_speeds_round_trip_and_define_u() {
         let set = InputSet::new(&robot);
         let load = w.amax() / robot.omega_max();
         assert!((set.load(&u) - load).abs() <= 1e-12 * (1.0 + load));
-        assert_eq!(set.contains(&u, 0.0), load <= 1.0 || (load - 1.0).abs() < 1e-12);
+        assert_eq!(
+            set.contains(&u, 0.0),
+            load <= 1.0 || (load - 1.0).abs() < 1e-12
+        );
         if let Some(alpha) = set.boundary_scaling(&u) {
             assert!((set.load(&(u * alpha)) - 1.0).abs() <= 1e-12);
         }
@@ -331,9 +351,9 @@ fn outside_triangle(p: Vector2<f64>, a: Vector2<f64>, b: Vector2<f64>, c: Vector
 fn lemma_1_arc_lies_in_the_triangle() {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut worst = 0.0f64;
-    for i in 0..1500 {
+    for i in 0..1500usize {
         let dt = rng.random_range(0.05..2.0);
-        let eta = if i % 10 == 0 {
+        let eta = if i.is_multiple_of(10) {
             0.999
         } else {
             rng.random_range(0.5..1.0)
@@ -343,7 +363,7 @@ fn lemma_1_arc_lies_in_the_triangle() {
             rng.random_range(-5.0..5.0),
             rng.random_range(-7.0..7.0),
         );
-        let u1 = if i % 20 == 0 {
+        let u1 = if i.is_multiple_of(20) {
             0.0
         } else {
             rng.random_range(-3.0..3.0)
@@ -396,7 +416,10 @@ fn constructors_reject_bad_arguments() {
     let x = State::new(0.0, 0.0, 0.0);
     invalid(aux_point(0.5, &x, &Input::new(1.0, 2.0 * PI)), "u");
     invalid(aux_point(0.0, &x, &Input::new(1.0, 0.0)), "dt");
-    invalid(aux_point(0.5, &State::new(f64::NAN, 0.0, 0.0), &Input::zeros()), "x");
+    invalid(
+        aux_point(0.5, &State::new(f64::NAN, 0.0, 0.0), &Input::zeros()),
+        "x",
+    );
     invalid(aux_point(0.5, &x, &Input::new(f64::INFINITY, 0.0)), "u");
 }
 
@@ -487,16 +510,26 @@ fn workspace_constructors_reject_bad_polygons() {
         "a",
     );
     // empty: x <= -1 and x >= 1
-    invalid(Workspace::from_halfspaces(&box_a, &[-1.0, -1.0, 2.0, 2.0]), "b");
+    invalid(
+        Workspace::from_halfspaces(&box_a, &[-1.0, -1.0, 2.0, 2.0]),
+        "b",
+    );
     // degenerate: x <= 0 and x >= 0 (a segment)
-    invalid(Workspace::from_halfspaces(&box_a, &[0.0, 0.0, 1.0, 1.0]), "b");
+    invalid(
+        Workspace::from_halfspaces(&box_a, &[0.0, 0.0, 1.0, 1.0]),
+        "b",
+    );
 }
 
 #[test]
 fn rollout_applies_f_step_by_step() {
     let model = Discretization::new(0.3).unwrap();
     let x0 = State::new(0.1, 0.2, 0.3);
-    let us = [Input::new(1.0, 0.5), Input::new(-0.5, 0.0), Input::new(0.0, -2.0)];
+    let us = [
+        Input::new(1.0, 0.5),
+        Input::new(-0.5, 0.0),
+        Input::new(0.0, -2.0),
+    ];
     let xs = model.rollout(&x0, &us);
     assert_eq!(xs.len(), 4);
     assert_eq!(xs[0], x0);

@@ -26,22 +26,40 @@ The problem (OCP (18), multiple shooting, numbered as in the paper):
 * the auxiliary point (12) ``g(x_k, u_k) in C`` for every ``k = 0..M-1``;
 * cost ``sum_{k<N} l(x_k, u_k) + sum_{k=N}^{N+3} l_phi(x_k, u_k)``.
 
-Decision variables are ordered stage-wise, ``w = (x_0, u_0, x_1, u_1, ..., x_{M-1}, u_{M-1}, x_M)``,
-and the constraints likewise (stage ``k``: its path constraints, then the gap-closing constraint
-``x_{k+1} - f(x_k, u_k) = 0``), so FATROP's structure detection sees an optimal-control problem.
-``x_0`` and ``x_M`` are pinned through equal variable bounds, so one NLP serves every start
-``x_0`` without rebuilding; the sets ``D`` and ``E`` are variable bounds as well.
+Decision variables are ordered stage-wise, ``w = (x_0, v_0, x_1, v_1, ..., x_{M-1}, v_{M-1}, x_M)``,
+and the constraints likewise (stage ``k``: the gap-closing constraint ``x_{k+1} - f(x_k, u_k) = 0``
+first, then the path constraints of stage ``k``), so FATROP's structure detection sees an
+optimal-control problem. ``v_k`` is either ``u_k`` itself (``inputs="speeds"``) or the wheel-speed
+pair ``(2 u1 + b u2, 2 u1 - b u2) = d (omega_2, omega_1)`` of (2) (``inputs="wheels"``), a linear
+change of variables under which ``U`` becomes a box; the OCP is the same. ``x_0`` and ``x_M`` are
+pinned through equal variable bounds (``pin="bounds"``) or stage equality constraints
+(``pin="constraints"``), so one NLP serves every start ``x_0`` without rebuilding.
 
-Solver configurations (what :class:`CasadiOCP` uses, found to converge on both setups):
+Solver configurations (the defaults of :class:`CasadiOCP`; each converges on both setups):
 
-* ``"ipopt"``: exact Hessian, MUMPS, ``tol = 1e-10``, ``constr_viol_tol = 1e-10``,
-  ``bound_relax_factor = 0`` (IPOPT relaxes bounds by 1e-8 by default, which would let the
-  solution violate (18) and shift the optimal value by about 1e-8 relative).
-* ``"fatrop"``: ``structure_detection = "auto"`` with the ``equality`` hint vector, exact
-  Hessian, ``tol = 1e-10``, ``bound_relax_factor = 0`` (FATROP's option mirrors IPOPT's).
-* ``"sqpmethod"``: CasADi's SQP with the ``qrqp`` active-set QP solver, exact Hessian made
-  positive definite by ``convexify_strategy = "eigen-clip"``, backtracking line search,
-  ``tol_pr = tol_du = 1e-10``.
+* ``"ipopt"``: inputs ``u``, ``U`` as the 4 linear inequalities ``±2 u1 ± b u2 <= d omega_max``
+  (two two-sided rows), ``D`` and ``E`` as variable bounds; exact Hessian, MUMPS,
+  ``tol = constr_viol_tol = dual_inf_tol = compl_inf_tol = 1e-10``, ``bound_relax_factor = 0``
+  (IPOPT relaxes bounds by 1e-8 by default, which lets the solution violate (18) and shifts
+  the optimal value by ~1e-9 relative).
+* ``"fatrop"``: ``structure_detection = "auto"`` with the ``equality`` hint, exact Hessian,
+  ``tol = 1e-9``, wheel-speed inputs (so ``U`` is a box, ``D`` a linear row), ``x_0``/``x_M``
+  as stage equalities. With the 4 inequalities on ``u`` instead, FATROP stalls (large inertia
+  regularisation, dual infeasibility stuck near 1e-5, up to the iteration limit) whenever the
+  optimum sits on the corner ``u2 = 0`` of ``U`` (full-speed straight driving), which is
+  common here. FATROP has no ``bound_relax_factor`` option and relaxes inequality bounds by
+  about 1e-8 relative, so they are tightened by :data:`FATROP_BOUND_SHRINK` beforehand and
+  its solutions satisfy (18) exactly. With ``tol = 1e-10`` many more warm-started solves
+  end with ``SOLVER_RET_UNKNOWN`` (mostly near the target, where the cost is ~0).
+* ``"sqpmethod"``: CasADi's SQP, ``qrqp`` QP solver (``max_iter = 200``), exact Hessian **without**
+  convexification, line search, ``tol_pr = tol_du = 1e-10``, at most 100 iterations. This
+  converges quadratically from good guesses (warm starts: 2-5 iterations) but can fail from
+  far (the QPs are then non-convex). On failure :meth:`CasadiOCP.solve` runs a second
+  ``sqpmethod`` with ``convexify_strategy = "eigen-clip"`` (robust but only linearly
+  convergent, since the Lagrangian Hessian is indefinite at the solutions) from the same
+  guess perturbed by 1e-7 (CasADi's eigen-clip fails at iteration 0 on the exact zeros of the
+  structured guesses), then the exact-Hessian SQP again from its result. ``regularize`` and
+  ``limited-memory`` (BFGS) were tried and converge too slowly to reach 1e-10.
 
 Two problem setups are provided: :func:`paper_setup` (Section VI of the paper) and
 :func:`second_setup` (a different robot in a pentagonal workspace, documented there).
@@ -53,38 +71,38 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
-from typing import NamedTuple, Optional, Sequence
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
 __all__ = [
-    "Robot",
-    "Setup",
-    "paper_setup",
-    "second_setup",
-    "paper_starts",
-    "random_starts",
-    "sinc",
-    "tanc",
-    "xi",
-    "f",
-    "g_point",
-    "stage_cost",
-    "stage_cost_phi",
-    "total_cost",
-    "simulate",
-    "constraint_violation",
-    "maneuvers",
-    "initial_guesses",
-    "shift_solution",
-    "SolveResult",
+    "SOLVERS",
+    "CasadiController",
     "CasadiOCP",
     "MultistartResult",
+    "Robot",
+    "Setup",
+    "SolveResult",
     "best_cold",
-    "CasadiController",
-    "SOLVERS",
+    "constraint_violation",
+    "f",
+    "g_point",
+    "initial_guesses",
+    "maneuvers",
+    "paper_setup",
+    "paper_starts",
+    "random_starts",
+    "second_setup",
+    "shift_solution",
+    "simulate",
+    "sinc",
+    "stage_cost",
+    "stage_cost_phi",
+    "tanc",
     "tmpc_controller",
+    "total_cost",
+    "xi",
 ]
 
 #: Names of the CasADi solver configurations :class:`CasadiOCP` knows.
@@ -151,7 +169,7 @@ class Setup:
     beta: float
     target: np.ndarray
     vertices: np.ndarray
-    box: Optional[tuple] = None
+    box: tuple | None = None
     A: np.ndarray = field(init=False, repr=False)
     bvec: np.ndarray = field(init=False, repr=False)
 
@@ -173,10 +191,13 @@ class Setup:
             raise ValueError("target position must lie in the workspace C")
 
     @classmethod
-    def from_box(cls, name: str, xmin: float, xmax: float, ymin: float, ymax: float,
-                 **kwargs) -> "Setup":
+    def from_box(
+        cls, name: str, xmin: float, xmax: float, ymin: float, ymax: float, **kwargs
+    ) -> Setup:
         """Build a setup whose workspace is the rectangle ``[xmin, xmax] x [ymin, ymax]``."""
-        verts = np.array([[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]], dtype=float)
+        verts = np.array(
+            [[xmin, ymin], [xmax, ymin], [xmax, ymax], [xmin, ymax]], dtype=float
+        )
         return cls(name=name, vertices=verts, box=(xmin, xmax, ymin, ymax), **kwargs)
 
     @property
@@ -207,19 +228,28 @@ def paper_setup() -> Setup:
     ``C = [-2, 2]^2``, ``eta = 0.75``, ``Q = diag(1, 1, 0.2)``, ``R = diag(1.5, 0.5)``,
     ``beta = 10``, ``x* = (1.5, 1.5, 0)``."""
     return Setup.from_box(
-        "paper", -2.0, 2.0, -2.0, 2.0,
+        "paper",
+        -2.0,
+        2.0,
+        -2.0,
+        2.0,
         robot=Robot(wheel_diameter=0.1, track_width=0.1, omega_max=5.0),
-        dt=0.5, eta=0.75,
-        Q=np.diag([1.0, 1.0, 0.2]), R=np.diag([1.5, 0.5]), beta=10.0,
+        dt=0.5,
+        eta=0.75,
+        Q=np.diag([1.0, 1.0, 0.2]),
+        R=np.diag([1.5, 0.5]),
+        beta=10.0,
         target=np.array([1.5, 1.5, 0.0]),
     )
 
 
 def paper_starts() -> list[np.ndarray]:
     """The three initial states (26) of Section VI."""
-    return [np.array([-1.5, 1.5, 0.5 * math.pi]),
-            np.array([-1.5, -1.5, math.pi]),
-            np.array([1.5, -1.5, 0.0])]
+    return [
+        np.array([-1.5, 1.5, 0.5 * math.pi]),
+        np.array([-1.5, -1.5, math.pi]),
+        np.array([1.5, -1.5, 0.0]),
+    ]
 
 
 #: Horizon used with :func:`second_setup`.
@@ -241,14 +271,21 @@ def second_setup() -> Setup:
     return Setup(
         name="pentagon",
         robot=Robot(wheel_diameter=0.15, track_width=0.3, omega_max=8.0),
-        dt=0.3, eta=0.6,
-        Q=np.diag([1.0, 2.0, 0.3]), R=np.diag([1.0, 0.2]), beta=20.0,
+        dt=0.3,
+        eta=0.6,
+        Q=np.diag([1.0, 2.0, 0.3]),
+        R=np.diag([1.0, 0.2]),
+        beta=20.0,
         target=np.array([0.5, 0.5, 0.25 * math.pi]),
-        vertices=np.array([[-3.0, -1.0], [1.0, -1.0], [1.5, 0.8], [0.0, 2.0], [-3.0, 1.5]]),
+        vertices=np.array(
+            [[-3.0, -1.0], [1.0, -1.0], [1.5, 0.8], [0.0, 2.0], [-3.0, 1.5]]
+        ),
     )
 
 
-def random_starts(setup: Setup, n: int, seed: int = 20240611, margin: float = 0.0) -> list[np.ndarray]:
+def random_starts(
+    setup: Setup, n: int, seed: int = 20240611, margin: float = 0.0
+) -> list[np.ndarray]:
     """``n`` start states drawn uniformly from ``X ∩ E`` with a fixed seed.
 
     Positions are uniform in ``C`` shrunk by ``margin`` (rejection sampling from the bounding
@@ -284,7 +321,9 @@ def sinc(a):
         small = ca.fabs(a) < _TAYLOR_THRESHOLD
         safe = ca.if_else(small, _TAYLOR_THRESHOLD, a)
         a2 = a * a
-        series = 1 - a2 / 6 * (1 - a2 / 20 * (1 - a2 / 42 * (1 - a2 / 72 * (1 - a2 / 110))))
+        series = 1 - a2 / 6 * (
+            1 - a2 / 20 * (1 - a2 / 42 * (1 - a2 / 72 * (1 - a2 / 110)))
+        )
         return ca.if_else(small, series, ca.sin(safe) / safe)
     a = np.asarray(a, dtype=float)
     a2 = a * a
@@ -296,8 +335,15 @@ def sinc(a):
 
 
 # Taylor coefficients of tan(a)/a in powers of a^2 (radius of convergence pi/2).
-_TANC_COEFFS = (1.0, 1.0 / 3.0, 2.0 / 15.0, 17.0 / 315.0, 62.0 / 2835.0,
-                1382.0 / 155925.0, 21844.0 / 6081075.0)
+_TANC_COEFFS = (
+    1.0,
+    1.0 / 3.0,
+    2.0 / 15.0,
+    17.0 / 315.0,
+    62.0 / 2835.0,
+    1382.0 / 155925.0,
+    21844.0 / 6081075.0,
+)
 
 
 def tanc(a):
@@ -333,12 +379,16 @@ def xi(t, x, u):
     if _is_casadi(t, x, u):
         h = t * u[1] / 2
         s = t * u[0] * sinc(h)
-        return ca.vertcat(x[0] + s * ca.cos(x[2] + h), x[1] + s * ca.sin(x[2] + h), x[2] + t * u[1])
+        return ca.vertcat(
+            x[0] + s * ca.cos(x[2] + h), x[1] + s * ca.sin(x[2] + h), x[2] + t * u[1]
+        )
     x = np.asarray(x, dtype=float)
     u = np.asarray(u, dtype=float)
     h = t * u[1] / 2
     s = t * u[0] * sinc(h)
-    return np.array([x[0] + s * math.cos(x[2] + h), x[1] + s * math.sin(x[2] + h), x[2] + t * u[1]])
+    return np.array(
+        [x[0] + s * math.cos(x[2] + h), x[1] + s * math.sin(x[2] + h), x[2] + t * u[1]]
+    )
 
 
 def f(setup: Setup, x, u):
@@ -386,7 +436,9 @@ def stage_cost(setup: Setup, x, u):
 def stage_cost_phi(setup: Setup, x, u):
     """Adapted stage cost of the terminal steps, ``l_phi = l + beta dt ||u||_R^2``."""
     if _is_casadi(x, u):
-        return stage_cost(setup, x, u) + setup.beta * setup.dt * ca.bilin(ca.DM(setup.R), u, u)
+        return stage_cost(setup, x, u) + setup.beta * setup.dt * ca.bilin(
+            ca.DM(setup.R), u, u
+        )
     u = np.asarray(u, dtype=float)
     return stage_cost(setup, x, u) + setup.beta * setup.dt * float(u @ setup.R @ u)
 
@@ -407,7 +459,11 @@ def total_cost(setup: Setup, horizon: int, x, u) -> float:
     u = np.asarray(u, dtype=float)
     tot = 0.0
     for k in range(u.shape[0]):
-        tot += stage_cost(setup, x[k], u[k]) if k < horizon else stage_cost_phi(setup, x[k], u[k])
+        tot += (
+            stage_cost(setup, x[k], u[k])
+            if k < horizon
+            else stage_cost_phi(setup, x[k], u[k])
+        )
     return tot
 
 
@@ -426,15 +482,30 @@ def constraint_violation(setup: Setup, horizon: int, x0, u, x) -> dict:
     rob = setup.robot
     viol = {
         "initial": float(np.max(np.abs(x[0] - np.asarray(x0, dtype=float)))),
-        "dynamics": max(float(np.max(np.abs(x[k + 1] - f(setup, x[k], u[k])))) for k in range(M)),
+        "dynamics": max(
+            float(np.max(np.abs(x[k + 1] - f(setup, x[k], u[k])))) for k in range(M)
+        ),
         "terminal": float(np.max(np.abs(x[M] - setup.target))),
-        "U": max(0.0, max(2 * abs(u[k, 0]) + rob.track_width * abs(u[k, 1]) - rob.speed_bound
-                          for k in range(horizon))),
+        "U": max(
+            0.0,
+            max(
+                2 * abs(u[k, 0]) + rob.track_width * abs(u[k, 1]) - rob.speed_bound
+                for k in range(horizon)
+            ),
+        ),
         "D": max(0.0, float(np.max(np.abs(u[:, 1]) - setup.u2_max))),
-        "C": max(0.0, max(float(np.max(setup.A @ x[k, :2] - setup.bvec)) for k in range(1, M))),
+        "C": max(
+            0.0,
+            max(float(np.max(setup.A @ x[k, :2] - setup.bvec)) for k in range(1, M)),
+        ),
         "E": max(0.0, float(np.max(np.abs(x[1:M, 2] - setup.target[2]) - math.pi))),
-        "g": max(0.0, max(float(np.max(setup.A @ g_point(setup, x[k], u[k]) - setup.bvec))
-                          for k in range(M))),
+        "g": max(
+            0.0,
+            max(
+                float(np.max(setup.A @ g_point(setup, x[k], u[k]) - setup.bvec))
+                for k in range(M)
+            ),
+        ),
     }
     viol["max"] = max(viol.values())
     return viol
@@ -487,12 +558,18 @@ def maneuvers(setup: Setup, xs) -> list[dict]:
             key = (round(r1, 12), round(dist, 12), split)
             if ok and key not in seen:
                 seen.add(key)
-                out.append({"u": np.array(rows), "direction": direction, "split": split,
-                            "segments": (r1, dist, r2)})
+                out.append(
+                    {
+                        "u": np.array(rows),
+                        "direction": direction,
+                        "split": split,
+                        "segments": (r1, dist, r2),
+                    }
+                )
     return out
 
 
-def _spread_maneuver(setup: Setup, segments, n_steps: int) -> Optional[np.ndarray]:
+def _spread_maneuver(setup: Setup, segments, n_steps: int) -> np.ndarray | None:
     """The path of a maneuver driven over ``n_steps`` steps (Lemma 4: same path, slower).
 
     Steps are allotted to the three segments roughly in proportion to the time each needs at
@@ -501,11 +578,16 @@ def _spread_maneuver(setup: Setup, segments, n_steps: int) -> Optional[np.ndarra
     r1, dist, r2 = segments
     rob = setup.robot
     lim = setup.eta * math.pi
-    need = [abs(r1) * rob.track_width / rob.speed_bound, 2 * abs(dist) / rob.speed_bound,
-            abs(r2) * rob.track_width / rob.speed_bound]
-    min_steps = [math.ceil(abs(r1) / lim - 1e-12) if abs(r1) > 1e-12 else 0,
-                 1 if abs(dist) > 1e-12 else 0,
-                 math.ceil(abs(r2) / lim - 1e-12) if abs(r2) > 1e-12 else 0]
+    need = [
+        abs(r1) * rob.track_width / rob.speed_bound,
+        2 * abs(dist) / rob.speed_bound,
+        abs(r2) * rob.track_width / rob.speed_bound,
+    ]
+    min_steps = [
+        math.ceil(abs(r1) / lim - 1e-12) if abs(r1) > 1e-12 else 0,
+        1 if abs(dist) > 1e-12 else 0,
+        math.ceil(abs(r2) / lim - 1e-12) if abs(r2) > 1e-12 else 0,
+    ]
     if sum(min_steps) > n_steps:
         return None
     total = sum(need)
@@ -514,7 +596,9 @@ def _spread_maneuver(setup: Setup, segments, n_steps: int) -> Optional[np.ndarra
     alloc = list(min_steps)
     for _ in range(n_steps - sum(alloc)):
         # give the next step to the segment whose per-step effort is largest
-        i = max(range(3), key=lambda s: need[s] / max(alloc[s], 1e-9) if need[s] > 0 else -1)
+        i = max(
+            range(3), key=lambda s: need[s] / max(alloc[s], 1e-9) if need[s] > 0 else -1
+        )
         alloc[i] += 1
     rows = []
     dt = setup.dt
@@ -525,8 +609,9 @@ def _spread_maneuver(setup: Setup, segments, n_steps: int) -> Optional[np.ndarra
     return np.array(rows)
 
 
-def initial_guesses(setup: Setup, horizon: int, x0, n_random: int = 0,
-                    seed: int = 0) -> list[tuple[str, np.ndarray, np.ndarray]]:
+def initial_guesses(
+    setup: Setup, horizon: int, x0, n_random: int = 0, seed: int = 0
+) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """Initial guesses ``(label, u (M,2), x (M+1,3))`` for a cold solve of (18) from ``x0``.
 
     Structured guesses, all feasible for (18):
@@ -598,6 +683,7 @@ class SolveResult(NamedTuple):
         success: solver reported success *and* the point satisfies (18) to 1e-6.
         status: the solver's return status string.
         solve_time: wall time of the solver call in seconds.
+        violation: largest violation of a constraint of (18) (:func:`constraint_violation`).
     """
 
     cost: float
@@ -607,6 +693,12 @@ class SolveResult(NamedTuple):
     success: bool
     status: str = ""
     solve_time: float = 0.0
+    violation: float = float("inf")
+
+    @property
+    def feasible(self) -> bool:
+        """Whether the point satisfies every constraint of (18) to 1e-6."""
+        return bool(self.violation <= 1e-6 and math.isfinite(self.cost))
 
 
 def _default_options(solver: str, max_iter: int) -> tuple[str, dict]:
@@ -646,12 +738,17 @@ def _default_options(solver: str, max_iter: int) -> tuple[str, dict]:
             "print_iteration": False,
             "print_status": False,
             "qpsol": "qrqp",
-            "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False,
-                              "error_on_fail": False},
+            "qpsol_options": {
+                "print_iter": False,
+                "print_header": False,
+                "print_info": False,
+                "error_on_fail": False,
+                "max_iter": 200,
+            },
             "hessian_approximation": "exact",
             "tol_pr": 1e-10,
             "tol_du": 1e-10,
-            "max_iter": max_iter,
+            "max_iter": min(max_iter, 100),
             "max_iter_ls": 20,
             "error_on_fail": False,
         }
@@ -667,7 +764,9 @@ def _default_options(solver: str, max_iter: int) -> tuple[str, dict]:
 FATROP_BOUND_SHRINK = 1.05e-8
 
 
-def _shrink(lb: np.ndarray, ub: np.ndarray, rel: float) -> tuple[np.ndarray, np.ndarray]:
+def _shrink(
+    lb: np.ndarray, ub: np.ndarray, rel: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Tighten finite, non-equal bounds by ``rel * max(1, |bound|)``."""
     lb = lb.copy()
     ub = ub.copy()
@@ -694,9 +793,16 @@ class CasadiOCP:
     reuses the same solver object for every start state.
     """
 
-    def __init__(self, setup: Setup, horizon: int, solver: str = "ipopt", max_iter: int = 500,
-                 options: Optional[dict] = None, pin: Optional[str] = None,
-                 inputs: Optional[str] = None):
+    def __init__(
+        self,
+        setup: Setup,
+        horizon: int,
+        solver: str = "ipopt",
+        max_iter: int = 500,
+        options: dict | None = None,
+        pin: str | None = None,
+        inputs: str | None = None,
+    ):
         if horizon < 1:
             raise ValueError("horizon must be >= 1")
         self.setup = setup
@@ -726,7 +832,7 @@ class CasadiOCP:
     def _ui(self, k: int) -> slice:
         return slice(5 * k + 3, 5 * k + 5)
 
-    def _build(self, solver: str, max_iter: int, options: Optional[dict]) -> None:
+    def _build(self, solver: str, max_iter: int, options: dict | None) -> None:
         s = self.setup
         N, M = self.horizon, self.M
         rob = s.robot
@@ -770,8 +876,12 @@ class CasadiOCP:
             # (4): u_k in U for k < N, as |2 u1 + b u2| <= d w and |2 u1 - b u2| <= d w
             # (variable bounds when the inputs are wheel speeds)
             if k < N and self.inputs == "speeds":
-                g.append(ca.vertcat(2 * uk[0] + rob.track_width * uk[1],
-                                    2 * uk[0] - rob.track_width * uk[1]))
+                g.append(
+                    ca.vertcat(
+                        2 * uk[0] + rob.track_width * uk[1],
+                        2 * uk[0] - rob.track_width * uk[1],
+                    )
+                )
                 lbg += [-rob.speed_bound] * 2
                 ubg += [rob.speed_bound] * 2
                 eq += [False, False]
@@ -810,7 +920,9 @@ class CasadiOCP:
         self._lbw = lbw
         self._ubw = ubw
         nlp = {"x": w, "f": J, "g": ca.vertcat(*g)}
-        plugin, opts = _default_options(solver, max_iter) if options is None else (solver, options)
+        plugin, opts = (
+            _default_options(solver, max_iter) if options is None else (solver, options)
+        )
         if plugin == "fatrop":
             # FATROP relaxes every inequality bound by about 1e-8 * max(1, |bound|) (it has no
             # bound_relax_factor option); shrink the inequality bounds by that much so that its
@@ -825,7 +937,9 @@ class CasadiOCP:
         self._fallback = None
         if solver == "sqpmethod" and options is None:
             _, fopts = _default_options("sqpmethod-convexified", max_iter)
-            self._fallback = ca.nlpsol("ocp18_sqpmethod_convexified", "sqpmethod", nlp, fopts)
+            self._fallback = ca.nlpsol(
+                "ocp18_sqpmethod_convexified", "sqpmethod", nlp, fopts
+            )
 
     def pack(self, u, x) -> np.ndarray:
         """Stack inputs (M, 2) and states (M+1, 3) into the decision vector ``w``."""
@@ -898,10 +1012,14 @@ class CasadiOCP:
             # eigen-clip can fail on the exact zeros of the structured guesses), then
             # phase 3: exact-Hessian SQP again from its result, for fast local convergence.
             wp = np.clip(w0 + 1e-7 * np.sin(np.arange(w0.size) + 1.0), lbw, ubw)
-            w1, c1, ok1, st1, it1 = self._run(self._fallback, wp, lbw, ubw, lbg, ubg, x0)
+            w1, c1, ok1, st1, it1 = self._run(
+                self._fallback, wp, lbw, ubw, lbg, ubg, x0
+            )
             iters += it1
             if np.all(np.isfinite(w1)):
-                w2, c2, ok2, st2, it2 = self._run(self.solver, w1, lbw, ubw, lbg, ubg, x0)
+                w2, c2, ok2, st2, it2 = self._run(
+                    self.solver, w1, lbw, ubw, lbg, ubg, x0
+                )
                 iters += it2
                 if ok2 or not ok1:
                     w, cost, ok, status = w2, c2, ok2, "convexified+exact: " + st2
@@ -909,14 +1027,18 @@ class CasadiOCP:
                     w, cost, ok, status = w1, c1, ok1, "convexified: " + st1
         elapsed = time.perf_counter() - t0
         u, x = self.unpack(w)
-        return SolveResult(cost, u, x, iters, ok, status, elapsed)
+        if np.all(np.isfinite(w)) and math.isfinite(cost):
+            viol = constraint_violation(self.setup, self.horizon, x0, u, x)["max"]
+        else:
+            viol = float("inf")
+        return SolveResult(cost, u, x, iters, ok, status, elapsed, viol)
 
     def _run(self, fn, w0, lbw, ubw, lbg, ubg, x0):
         """One solver call; returns ``(w, cost, success, status, iterations)``."""
         res = fn(x0=w0, lbx=lbw, ubx=ubw, lbg=lbg, ubg=ubg)
         try:
             stats = fn.stats()
-        except RuntimeError:  # sqpmethod's stats() can fail after an internal QP failure
+        except RuntimeError:  # sqpmethod's stats() can fail after a QP failure
             stats = {"return_status": "stats unavailable", "success": False}
         w = np.array(res["x"]).ravel()
         cost = float(res["f"])
@@ -943,16 +1065,25 @@ class MultistartResult(NamedTuple):
         label: label of the initial guess that produced ``best``.
         values: ``(label, cost, success)`` for every start, in order.
         plain: the result from the plain guess (the first ``zeros+maneuver`` guess).
+        results: every :class:`SolveResult`, in the order of ``values``.
     """
 
-    best: Optional[SolveResult]
+    best: SolveResult | None
     label: str
     values: list
-    plain: Optional[SolveResult]
+    plain: SolveResult | None
+    results: list
 
 
-def best_cold(setup: Setup, horizon: int, x0, solver: str = "ipopt", n_random: int = 8,
-              seed: int = 0, ocp: Optional[CasadiOCP] = None) -> MultistartResult:
+def best_cold(
+    setup: Setup,
+    horizon: int,
+    x0,
+    solver: str = "ipopt",
+    n_random: int = 8,
+    seed: int = 0,
+    ocp: CasadiOCP | None = None,
+) -> MultistartResult:
     """Best cold value ``V_N(x0)`` over many starts (structured guesses + random perturbations).
 
     Args:
@@ -967,15 +1098,19 @@ def best_cold(setup: Setup, horizon: int, x0, solver: str = "ipopt", n_random: i
     best = None
     label = ""
     values = []
+    results = []
     plain = None
-    for i, (lab, u, x) in enumerate(initial_guesses(setup, horizon, x0, n_random, seed)):
+    for i, (lab, u, x) in enumerate(
+        initial_guesses(setup, horizon, x0, n_random, seed)
+    ):
         r = ocp.solve(x0, (u, x))
         values.append((lab, r.cost, r.success))
+        results.append(r)
         if i == 0:
             plain = r
         if r.success and (best is None or r.cost < best.cost):
             best, label = r, lab
-    return MultistartResult(best, label, values, plain)
+    return MultistartResult(best, label, values, plain, results)
 
 
 # --------------------------------------------------------------------------------------
@@ -986,26 +1121,36 @@ def best_cold(setup: Setup, horizon: int, x0, solver: str = "ipopt", n_random: i
 class CasadiController:
     """Warm-started MPC feedback law (19) with a CasADi solver, mirroring ``tmpc.Controller``.
 
-    The first :meth:`step` (and every step after a failure) is a cold multistart over the
+    The first :meth:`step` after construction or :meth:`reset` is a cold multistart over the
     structured guesses (:func:`best_cold` with ``n_random`` perturbations); later steps are
-    warm-started from the previous solution shifted by one step (:func:`shift_solution`).
-    If a warm solve fails, the controller re-solves cold; if that fails too it applies the
-    first input of the shifted previous plan (feasible by Theorem 6 when that plan was).
+    warm-started from the previous plan shifted by one step (:func:`shift_solution`), primal
+    only (no multipliers), as users of these solvers usually do. A warm solve that does not
+    converge but returns a point feasible for (18) (to 1e-6) is applied as it is (and counted
+    as not converged); an infeasible one triggers a cold multistart; if that fails too the
+    first input of the shifted previous plan is applied (feasible by Theorem 6).
 
     Attributes:
-        last: the :class:`SolveResult` of the latest step.
-        history: per step ``dict(iterations, success, cold, solve_time, cost)``.
+        last: the :class:`SolveResult` whose plan was used in the latest step.
+        history: per step ``dict(iterations, success, feasible, status, cold, solve_time,
+            cost)``.
     """
 
-    def __init__(self, setup: Setup, horizon: int, solver: str = "ipopt", n_random: int = 0,
-                 seed: int = 0, max_iter: int = 500):
+    def __init__(
+        self,
+        setup: Setup,
+        horizon: int,
+        solver: str = "ipopt",
+        n_random: int = 0,
+        seed: int = 0,
+        max_iter: int = 500,
+    ):
         self.setup = setup
         self.horizon = horizon
         self.solver_name = solver
         self.n_random = n_random
         self.seed = seed
         self.ocp = CasadiOCP(setup, horizon, solver, max_iter=max_iter)
-        self.last: Optional[SolveResult] = None
+        self.last: SolveResult | None = None
         self.history: list[dict] = []
 
     def reset(self) -> None:
@@ -1015,54 +1160,94 @@ class CasadiController:
 
     def solve(self, x0) -> SolveResult:
         """Cold multistart solve from ``x0``; returns the best :class:`SolveResult`."""
-        ms = best_cold(self.setup, self.horizon, x0, n_random=self.n_random, seed=self.seed,
-                       ocp=self.ocp)
+        ms = best_cold(
+            self.setup,
+            self.horizon,
+            x0,
+            n_random=self.n_random,
+            seed=self.seed,
+            ocp=self.ocp,
+        )
         if ms.best is not None:
             return ms.best
+        feas = [r for r in ms.results if r.feasible]
+        if feas:
+            return min(feas, key=lambda r: r.cost)
         return ms.plain
 
     def step(self, x) -> np.ndarray:
         """Feedback ``mu(x)``: the first input of the (warm-started) solution, shape (2,)."""
         x = np.asarray(x, dtype=float).reshape(3)
-        cold = self.last is None or not self.last.success
+        cold = self.last is None
         if cold:
             r = self.solve(x)
         else:
             guess = shift_solution(self.setup, self.last.u, self.last.x, x)
             r = self.ocp.solve(x, guess)
-            if not r.success:
+            if not r.feasible:
                 rc = self.solve(x)
-                r = rc if (rc.success or not r.success) else r
                 cold = True
-        if r is None or not r.success:
-            if self.last is not None and self.last.success:
-                us, xs = shift_solution(self.setup, self.last.u, self.last.x, x)
-                r = SolveResult(total_cost(self.setup, self.horizon, xs, us), us, xs, -1,
-                                False, "fallback: shifted previous plan", 0.0)
-        self.history.append({"iterations": r.iterations, "success": r.success, "cold": cold,
-                             "solve_time": r.solve_time, "cost": r.cost})
+                if rc.feasible:
+                    r = rc
+        if not r.feasible and self.last is not None:
+            us, xs = shift_solution(self.setup, self.last.u, self.last.x, x)
+            viol = constraint_violation(self.setup, self.horizon, x, us, xs)["max"]
+            r = SolveResult(
+                total_cost(self.setup, self.horizon, xs, us),
+                us,
+                xs,
+                r.iterations,
+                False,
+                "fallback: shifted previous plan",
+                r.solve_time,
+                viol,
+            )
+        self.history.append(
+            {
+                "iterations": r.iterations,
+                "success": r.success,
+                "feasible": r.feasible,
+                "status": r.status,
+                "cold": cold,
+                "solve_time": r.solve_time,
+                "cost": r.cost,
+            }
+        )
         self.last = r
         return np.array(r.u[0], dtype=float)
 
 
 def tmpc_controller(setup: Setup, horizon: int):
     """The matching ``tmpc.Controller`` (imports ``tmpc`` lazily; needs its Rust extension)."""
-    import tmpc  # noqa: PLC0415  (lazy on purpose: this module must import without it)
+    import tmpc
 
-    rob = tmpc.Robot(wheel_diameter=setup.robot.wheel_diameter,
-                     track_width=setup.robot.track_width, omega_max=setup.robot.omega_max)
+    rob = tmpc.Robot(
+        wheel_diameter=setup.robot.wheel_diameter,
+        track_width=setup.robot.track_width,
+        omega_max=setup.robot.omega_max,
+    )
     if setup.box is not None:
         xmin, xmax, ymin, ymax = setup.box
         ws = tmpc.Workspace.box(xmin=xmin, xmax=xmax, ymin=ymin, ymax=ymax)
     else:
         ws = tmpc.Workspace.polygon(np.ascontiguousarray(setup.vertices))
-    return tmpc.Controller(rob, ws, target=tuple(float(v) for v in setup.target), dt=setup.dt,
-                           horizon=horizon, eta=setup.eta, Q=np.array(setup.Q),
-                           R=np.array(setup.R), beta=setup.beta)
+    return tmpc.Controller(
+        rob,
+        ws,
+        target=tuple(float(v) for v in setup.target),
+        dt=setup.dt,
+        horizon=horizon,
+        eta=setup.eta,
+        Q=np.array(setup.Q),
+        R=np.array(setup.R),
+        beta=setup.beta,
+    )
 
 
 def _replace(setup: Setup, **changes) -> Setup:
     """A copy of ``setup`` with some fields changed (``dataclasses.replace`` for Setup)."""
-    kw = {fl.name: getattr(setup, fl.name) for fl in dataclasses.fields(setup) if fl.init}
+    kw = {
+        fl.name: getattr(setup, fl.name) for fl in dataclasses.fields(setup) if fl.init
+    }
     kw.update(changes)
     return Setup(**kw)

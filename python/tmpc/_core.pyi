@@ -1,0 +1,294 @@
+"""Type stubs of the compiled core ``tmpc._core`` (kept honest by ``python -m mypy.stubtest tmpc._core``).
+
+Array arguments accept any array-like of real numbers (lists, tuples, integer or float arrays,
+non-contiguous views); shapes and finiteness are checked and a violation raises
+:class:`TmpcError` naming the argument. Every returned array is a new float64 ndarray.
+"""
+
+from typing import Literal, Optional, TypedDict, final
+
+import numpy as np
+import numpy.typing as npt
+
+_Array = npt.NDArray[np.float64]
+_Hessian = Literal["exact_augmented", "exact_projected", "gauss_newton"]
+
+__all__ = [
+    "ClosedLoop",
+    "Controller",
+    "Robot",
+    "Solution",
+    "SolverError",
+    "StepInfo",
+    "TmpcError",
+    "Workspace",
+    "__version__",
+    "aux_point",
+    "constants",
+    "discretize",
+    "maneuvers",
+    "simulate",
+    "stage_cost",
+    "xi",
+]
+
+__version__: str
+
+class TmpcError(ValueError):
+    """Bad input (shape, type, NaN/inf, range, or a state/target outside its set)."""
+
+class SolverError(RuntimeError):
+    """No admissible input could be produced (or an internal error occurred)."""
+
+class _Constants(TypedDict):
+    r: float
+    q: float
+    beta_min: float
+    q_any_target: float
+    beta_min_any_target: float
+
+class _ControllerConstants(_Constants):
+    beta_satisfies_theorem: bool
+
+class _Maneuver(TypedDict):
+    u: _Array
+    x: _Array
+    direction: Literal["forward", "backward"]
+    split: Literal["first_rotation", "last_rotation", "drive"]
+    heading: float
+
+@final
+class Robot:
+    """Differential-drive robot: wheel diameter ``d``, track width ``b``, wheel speed limit."""
+
+    def __new__(cls, wheel_diameter: float, track_width: float, omega_max: float) -> Robot: ...
+    @property
+    def wheel_diameter(self) -> float: ...
+    @property
+    def track_width(self) -> float: ...
+    @property
+    def omega_max(self) -> float: ...
+    def wheel_speeds(self, u: npt.ArrayLike) -> _Array:
+        """(2): wheel speeds ``(omega_1, omega_2)`` of the input ``u``, shape (2,)."""
+    def input_from_wheel_speeds(self, w: npt.ArrayLike) -> _Array:
+        """Inverse of (2), shape (2,)."""
+
+@final
+class Workspace:
+    """Convex compact workspace ``C = {p : a_i . p <= b_i}`` (unit normals, CCW vertices)."""
+
+    @staticmethod
+    def box(xmin: float, xmax: float, ymin: float, ymax: float) -> Workspace: ...
+    @staticmethod
+    def polygon(vertices: npt.ArrayLike) -> Workspace: ...
+    @staticmethod
+    def from_halfspaces(A: npt.ArrayLike, b: npt.ArrayLike) -> Workspace: ...
+    @property
+    def vertices(self) -> _Array:
+        """Vertices, counter-clockwise, shape (n, 2)."""
+    @property
+    def normals(self) -> _Array:
+        """Unit outward normals, shape (n, 2)."""
+    @property
+    def offsets(self) -> _Array:
+        """Offsets ``b_i``, shape (n,)."""
+    def contains(self, p: npt.ArrayLike, tol: float = 1e-9) -> bool: ...
+    def __len__(self) -> int: ...
+
+@final
+class Solution:
+    """Result of :meth:`Controller.solve`."""
+
+    @property
+    def cost(self) -> float: ...
+    @property
+    def u(self) -> _Array: ...
+    @property
+    def x(self) -> _Array: ...
+    @property
+    def status(self) -> str: ...
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def total_iterations(self) -> int: ...
+    @property
+    def qp_iterations(self) -> int: ...
+    @property
+    def kkt_residual(self) -> float: ...
+    @property
+    def max_violation(self) -> float: ...
+    @property
+    def solve_time(self) -> float: ...
+    @property
+    def starts(self) -> int: ...
+    @property
+    def converged_starts(self) -> int: ...
+    @property
+    def heading_shift(self) -> float: ...
+
+@final
+class StepInfo:
+    """What the last :meth:`Controller.step` did."""
+
+    @property
+    def u(self) -> _Array: ...
+    @property
+    def value(self) -> float: ...
+    @property
+    def candidate_cost(self) -> float: ...
+    @property
+    def path(self) -> Literal["sqp", "fallback", "cold"]: ...
+    @property
+    def fallback(self) -> bool: ...
+    @property
+    def nominal(self) -> bool: ...
+    @property
+    def status(self) -> str: ...
+    @property
+    def iterations(self) -> int: ...
+    @property
+    def qp_iterations(self) -> int: ...
+    @property
+    def kkt_residual(self) -> float: ...
+    @property
+    def max_violation(self) -> float: ...
+    @property
+    def solve_time(self) -> float: ...
+    @property
+    def heading_shift(self) -> float: ...
+    @property
+    def beta_satisfies_theorem(self) -> bool: ...
+
+@final
+class ClosedLoop:
+    """Result of :func:`simulate` over K steps."""
+
+    @property
+    def x(self) -> _Array: ...
+    @property
+    def u(self) -> _Array: ...
+    @property
+    def value(self) -> _Array: ...
+    @property
+    def stage_cost(self) -> _Array: ...
+    @property
+    def decrease_margin(self) -> _Array: ...
+    @property
+    def wheel_speeds(self) -> _Array: ...
+    @property
+    def fallbacks(self) -> int: ...
+    @property
+    def paths(self) -> list[str]: ...
+    @property
+    def solve_time(self) -> _Array: ...
+    @property
+    def max_violation(self) -> float: ...
+    @property
+    def predicted_x(self) -> _Array: ...
+    @property
+    def predicted_u(self) -> _Array: ...
+
+@final
+class Controller:
+    """The tailored MPC controller: OCP (18), its SQP solver and the feedback law (19)."""
+
+    def __new__(
+        cls,
+        robot: Robot,
+        workspace: Workspace,
+        target: npt.ArrayLike,
+        dt: float,
+        horizon: int,
+        eta: float,
+        Q: npt.ArrayLike,
+        R: npt.ArrayLike,
+        beta: float,
+        *,
+        normalize_heading: bool = True,
+        max_iterations: int = 100,
+        kkt_tolerance: float = 1e-8,
+        time_budget: Optional[float] = None,
+        hessian: _Hessian = "exact_augmented",
+    ) -> Controller: ...
+    @property
+    def horizon(self) -> int: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def eta(self) -> float: ...
+    @property
+    def beta(self) -> float: ...
+    @property
+    def target(self) -> _Array: ...
+    @property
+    def robot(self) -> Robot: ...
+    @property
+    def workspace(self) -> Workspace: ...
+    @property
+    def Q(self) -> _Array: ...
+    @property
+    def R(self) -> _Array: ...
+    @property
+    def normalize_heading(self) -> bool: ...
+    @property
+    def max_iterations(self) -> int: ...
+    @property
+    def kkt_tolerance(self) -> float: ...
+    @property
+    def time_budget(self) -> Optional[float]: ...
+    @property
+    def hessian(self) -> _Hessian: ...
+    @property
+    def last_step(self) -> Optional[StepInfo]: ...
+    def solve(self, x0: npt.ArrayLike) -> Solution:
+        """Cold multistart solve of OCP (18) from ``x0``; releases the GIL."""
+    def step(self, x: npt.ArrayLike) -> _Array:
+        """The feedback ``mu(x)`` of (19), shape (2,); releases the GIL."""
+    def reset(self) -> None: ...
+    def constants(self) -> _ControllerConstants: ...
+    def stage_cost(self, x: npt.ArrayLike, u: npt.ArrayLike, terminal: bool = False) -> float: ...
+    def evaluate(self, x0: npt.ArrayLike, u_seq: npt.ArrayLike) -> tuple[float, float]: ...
+
+def simulate(ctrl: Controller, x0: npt.ArrayLike, steps: int = 60) -> ClosedLoop:
+    """Closed loop (20) from ``x0`` (resets the warm start first); releases the GIL."""
+
+def xi(t: float, x: npt.ArrayLike, u: npt.ArrayLike) -> _Array:
+    """(6)/(7): the state after time ``t`` under the constant input ``u``, shape (3,)."""
+
+def discretize(x: npt.ArrayLike, u: npt.ArrayLike, dt: float) -> _Array:
+    """``f(x, u) = xi(dt, x, u)``, shape (3,)."""
+
+def aux_point(x: npt.ArrayLike, u: npt.ArrayLike, dt: float) -> _Array:
+    """(12): the auxiliary point ``g(x, u)``, shape (2,)."""
+
+def stage_cost(
+    x: npt.ArrayLike,
+    u: npt.ArrayLike,
+    *,
+    dt: float,
+    Q: npt.ArrayLike,
+    R: npt.ArrayLike,
+    target: npt.ArrayLike,
+    beta: float = 1.0,
+    terminal: bool = False,
+) -> float:
+    """(8): ``l(x, u)``, or ``l_phi(x, u)`` if ``terminal``."""
+
+def maneuvers(
+    x: npt.ArrayLike,
+    *,
+    target: npt.ArrayLike,
+    dt: float,
+    eta: float,
+    workspace: Workspace,
+) -> list[_Maneuver]:
+    """Every admissible Lemma 2 maneuver from ``x`` to ``target``."""
+
+def constants(
+    robot: Robot,
+    workspace: Workspace,
+    target: npt.ArrayLike,
+    Q: npt.ArrayLike,
+    R: npt.ArrayLike,
+) -> _Constants:
+    """``r``, ``q`` of (21), ``beta_min = q / r`` and the worst case over all targets in C."""

@@ -1,0 +1,57 @@
+//! A warm, nominal `Controller::step` performs no heap allocation of its own after the first
+//! steps. Clarabel 0.11 re-creates the (empty) sub-timer map of its `solve` timer on every call,
+//! which costs exactly one small allocation per QP solve; the test counts those separately
+//! (one per SQP iteration) and requires everything else to be allocation-free.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use tmpc::{Controller, ControllerSettings, OcpSpec, State};
+
+struct Counting;
+static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, l: Layout) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.alloc(l) }
+    }
+    unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
+        unsafe { System.dealloc(p, l) }
+    }
+    unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        unsafe { System.realloc(p, l, n) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+#[test]
+fn warm_nominal_step_does_not_allocate() {
+    for n in [1usize, 5] {
+        let mut c = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+        let mut x = State::new(-1.5, 1.5, std::f64::consts::FRAC_PI_2);
+        // cold step, then two warm steps (the second QP solver may be built lazily)
+        for _ in 0..3 {
+            let u = c.step(&x).unwrap();
+            x = c.ocp().model().f(&x, &u);
+        }
+        let mut counted = Vec::new();
+        for _ in 0..10 {
+            let before = ALLOCS.load(Ordering::SeqCst);
+            let u = c.step(&x).unwrap();
+            let allocs = ALLOCS.load(Ordering::SeqCst) - before;
+            let rep = c.last_step().unwrap();
+            assert!(rep.nominal);
+            // one allocation inside each Clarabel solve (its timers), nothing else
+            let qp_solves = rep.sqp.iterations + rep.sqp.elastic_qps;
+            counted.push((allocs, qp_solves));
+            x = c.ocp().model().f(&x, &u);
+        }
+        assert!(
+            counted.iter().all(|&(a, q)| a == q),
+            "N={n}: (allocations, QP solves) per warm step {counted:?}"
+        );
+    }
+}

@@ -1,0 +1,245 @@
+//! Closed loops of Section VI, the certified fallback under faults, Remark 3 and bad input.
+
+use std::f64::consts::{FRAC_PI_2, PI};
+use std::time::Duration;
+use tmpc::{
+    simulate, Controller, ControllerSettings, Error, OcpSpec, SqpSettings, State, StepPath, SET_TOL,
+};
+
+fn paper_starts() -> [State; 3] {
+    [
+        State::new(-1.5, 1.5, FRAC_PI_2),
+        State::new(-1.5, -1.5, PI),
+        State::new(1.5, -1.5, 0.0),
+    ]
+}
+
+/// Every applied input in U∩D, every state in X∩E, the loop reaches x*.
+fn check_loop(c: &mut Controller, x0: &State, steps: usize, tol_final: f64) -> tmpc::ClosedLoop {
+    let cl = simulate(c, x0, steps).unwrap();
+    let ocp = c.ocp();
+    for u in &cl.inputs {
+        assert!(ocp.input_set().contains(u, 1e-9), "input {u:?} outside U");
+        assert!(
+            ocp.turn_rate_set().contains(u, 1e-9),
+            "input {u:?} outside D"
+        );
+    }
+    assert!(
+        cl.max_violation <= 1e-9,
+        "dense violation {}",
+        cl.max_violation
+    );
+    let err = (cl.states.last().unwrap() - ocp.target()).norm();
+    assert!(err <= tol_final, "final error {err}");
+    cl
+}
+
+#[test]
+fn section_vi_closed_loops_converge_with_value_decrease() {
+    for n in [1usize, 5] {
+        let mut c = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+        for x0 in paper_starts() {
+            let cl = check_loop(&mut c, &x0, 60, 1e-3);
+            for (k, m) in cl.decrease_margins.iter().enumerate() {
+                assert!(
+                    *m >= -1e-9 * cl.values[k].max(1.0),
+                    "N={n} x0={x0:?}: (25) fails at k={k}: margin {m}"
+                );
+            }
+            // the value is the cost of the sequence the controller applied
+            assert!(cl.values[0] > 0.0 && cl.values[60] < 1e-3 * cl.values[0]);
+        }
+    }
+}
+
+#[test]
+fn one_sqp_iteration_still_gives_admissible_inputs_and_convergence() {
+    let settings = ControllerSettings {
+        sqp: SqpSettings {
+            max_iterations: 1,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut c = Controller::new(OcpSpec::paper(1), settings).unwrap();
+    let cl = check_loop(&mut c, &paper_starts()[0], 80, 1e-3);
+    for (k, m) in cl.decrease_margins.iter().enumerate() {
+        assert!(*m >= -1e-9 * cl.values[k].max(1.0), "k={k} margin {m}");
+    }
+}
+
+#[test]
+fn tiny_time_budget_falls_back_and_converges() {
+    let settings = ControllerSettings {
+        sqp: SqpSettings {
+            time_budget: Some(Duration::from_nanos(1)),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut c = Controller::new(OcpSpec::paper(5), settings).unwrap();
+    let cl = check_loop(&mut c, &paper_starts()[2], 80, 1e-3);
+    // with no SQP iteration allowed every warm step applies the certified candidate
+    assert!(cl.paths[1..].iter().all(|p| *p == StepPath::Fallback));
+    for (k, m) in cl.decrease_margins.iter().enumerate() {
+        assert!(*m >= -1e-9 * cl.values[k].max(1.0), "k={k} margin {m}");
+    }
+}
+
+#[test]
+fn perturbed_states_keep_inputs_admissible() {
+    let mut c = Controller::new(OcpSpec::paper(3), ControllerSettings::default()).unwrap();
+    let ocp = c.ocp().clone();
+    let mut x = paper_starts()[1];
+    for k in 0..70 {
+        let u = c.step(&x).unwrap();
+        assert!(ocp.input_set().contains(&u, 1e-9) && ocp.turn_rate_set().contains(&u, 1e-9));
+        x = ocp.model().f(&x, &u);
+        if k % 7 == 3 && k < 40 {
+            // a disturbance that keeps the robot inside the workspace
+            let d = State::new(0.01, -0.01, 0.02);
+            let xp = x + d;
+            if ocp.workspace().contains(&xp.xy(), 0.0) {
+                x = xp;
+            }
+            let rep = c.step_report(&x).unwrap();
+            assert!(!rep.nominal);
+            x = ocp.model().f(&x, &rep.input);
+        }
+    }
+    assert!((x - ocp.target()).norm() <= 1e-3, "final state {x:?}");
+}
+
+#[test]
+fn remark_3_shifts_headings_outside_e() {
+    let mut c = Controller::new(OcpSpec::paper(1), ControllerSettings::default()).unwrap();
+    let base = State::new(-1.0, 0.5, 0.7);
+    let u0 = c.solve(&base).unwrap();
+    for j in [-3.0, 2.0, 160.0] {
+        let x = State::new(base[0], base[1], base[2] + 2.0 * PI * j);
+        let s = c.solve(&x).unwrap();
+        assert!((s.cost - u0.cost).abs() <= 1e-9 * u0.cost, "j={j}");
+        assert!((s.heading_shift - 2.0 * PI * j).abs() < 1e-6);
+        assert!((s.inputs[0] - u0.inputs[0]).amax() < 1e-6);
+    }
+    let strict = ControllerSettings {
+        normalize_heading: false,
+        ..Default::default()
+    };
+    let mut c = Controller::new(OcpSpec::paper(1), strict).unwrap();
+    let err = c.solve(&State::new(0.0, 0.0, 4.0)).unwrap_err();
+    assert!(matches!(err, Error::OutsideSet { name: "x0", .. }), "{err}");
+}
+
+#[test]
+fn bad_states_are_errors() {
+    let mut c = Controller::new(OcpSpec::paper(1), ControllerSettings::default()).unwrap();
+    for x in [
+        State::new(f64::NAN, 0.0, 0.0),
+        State::new(0.0, f64::INFINITY, 0.0),
+        State::new(0.0, 0.0, f64::NEG_INFINITY),
+    ] {
+        assert!(matches!(
+            c.step(&x),
+            Err(Error::InvalidArgument { name: "x", .. })
+        ));
+    }
+    let outside = State::new(2.0 + 10.0 * SET_TOL, 0.0, 0.0);
+    assert!(matches!(
+        c.step(&outside),
+        Err(Error::OutsideSet { name: "x", .. })
+    ));
+    assert!(matches!(
+        c.solve(&outside),
+        Err(Error::OutsideSet { name: "x0", .. })
+    ));
+}
+
+#[test]
+fn bad_specifications_are_errors() {
+    let good = OcpSpec::paper(1);
+    let s = ControllerSettings::default();
+    let cases: Vec<(OcpSpec, &str)> = vec![
+        (
+            OcpSpec {
+                horizon: 0,
+                ..good.clone()
+            },
+            "horizon",
+        ),
+        (
+            OcpSpec {
+                dt: 0.0,
+                ..good.clone()
+            },
+            "dt",
+        ),
+        (
+            OcpSpec {
+                dt: -0.5,
+                ..good.clone()
+            },
+            "dt",
+        ),
+        (
+            OcpSpec {
+                eta: 0.4,
+                ..good.clone()
+            },
+            "eta",
+        ),
+        (
+            OcpSpec {
+                eta: 1.0,
+                ..good.clone()
+            },
+            "eta",
+        ),
+        (
+            OcpSpec {
+                beta: 0.0,
+                ..good.clone()
+            },
+            "beta",
+        ),
+        (
+            OcpSpec {
+                q: -good.q,
+                ..good.clone()
+            },
+            "Q",
+        ),
+        (
+            OcpSpec {
+                r: nalgebra::Matrix2::new(1.0, 2.0, 0.0, 1.0),
+                ..good.clone()
+            },
+            "R",
+        ),
+        (
+            OcpSpec {
+                target: State::new(3.0, 0.0, 0.0),
+                ..good.clone()
+            },
+            "target",
+        ),
+        (
+            OcpSpec {
+                target: State::new(0.0, f64::NAN, 0.0),
+                ..good.clone()
+            },
+            "target",
+        ),
+    ];
+    for (spec, name) in cases {
+        match Controller::new(spec, s) {
+            Err(Error::InvalidArgument { name: n, .. })
+            | Err(Error::OutsideSet { name: n, .. }) => {
+                assert_eq!(n, name)
+            }
+            Err(e) => panic!("{name}: unexpected error {e}"),
+            Ok(_) => panic!("{name}: accepted"),
+        }
+    }
+}

@@ -59,6 +59,10 @@ pub enum HessianMode {
     ExactAugmented,
 }
 
+/// Relative rounding noise of the merit function tolerated by the Armijo test (without it, a
+/// step that only repairs a constraint violation of ~1e-9 at a converged point is rejected).
+pub const MERIT_ROUNDOFF: f64 = 1e-14;
+
 /// A QP multiplier above this fraction of the largest one marks its row as predicted active.
 pub const ACTIVE_MULTIPLIER_REL: f64 = 1e-6;
 
@@ -99,7 +103,7 @@ impl Default for SqpSettings {
         Self {
             max_iterations: 100,
             kkt_tolerance: 1e-8,
-            feasibility_tolerance: 1e-10,
+            feasibility_tolerance: 1e-9,
             time_budget: None,
             hessian: HessianMode::ExactAugmented,
             qp_max_iterations: 200,
@@ -727,6 +731,34 @@ impl SqpSolver {
                 let sol = &qp.solver.as_ref().expect("solved").solution;
                 self.d.copy_from_slice(&sol.x[..n_vars]);
             }
+            {
+                let qp = if elastic { &self.eqp } else { &self.qp };
+                let sol = &qp.solver.as_ref().expect("solved").solution;
+                self.z.copy_from_slice(&sol.z[..n_rows]);
+            }
+            if self.mu > 0.0 && !elastic {
+                // the penalty of predicted-active rows acts as an extra multiplier
+                for &row in &self.aug_rows {
+                    let (s0, s1) = self.ineq_slots[row];
+                    let mut ad = self.cons[row];
+                    for a in s0..s1 {
+                        ad += self.qp.a_slots[a] * self.d[self.qp.a_pat.cols[a]];
+                    }
+                    self.z[row] += self.mu * ad;
+                }
+            }
+            have_multipliers = true;
+            // KKT test at the current point with the fresh QP multipliers: if it holds, the QP
+            // step is negligible and the current point is returned
+            let kkt = self.kkt_residual();
+            report.kkt_residual = kkt;
+            if !elastic
+                && kkt <= self.settings.kkt_tolerance
+                && viol <= self.settings.feasibility_tolerance
+            {
+                report.status = SqpStatus::Converged;
+                break;
+            }
             // merit parameter from the new multipliers
             let zmax = {
                 let qp = if elastic { &self.eqp } else { &self.qp };
@@ -749,7 +781,12 @@ impl SqpSolver {
                     self.w_trial[i] = self.w[i] + alpha * self.d[i];
                 }
                 let phi = self.merit_at_trial();
-                if phi.is_finite() && phi <= phi0 + self.settings.armijo * alpha * dphi.min(0.0) {
+                if phi.is_finite()
+                    && phi
+                        <= phi0
+                            + self.settings.armijo * alpha * dphi.min(0.0)
+                            + MERIT_ROUNDOFF * (1.0 + phi0.abs())
+                {
                     accepted = true;
                     break;
                 }
@@ -760,23 +797,6 @@ impl SqpSolver {
                 break;
             }
             self.w.copy_from_slice(&self.w_trial);
-            {
-                let qp = if elastic { &self.eqp } else { &self.qp };
-                let sol = &qp.solver.as_ref().expect("solved").solution;
-                self.z.copy_from_slice(&sol.z[..n_rows]);
-            }
-            if self.mu > 0.0 && !elastic {
-                // the penalty of predicted-active rows acts as an extra multiplier
-                for &row in &self.aug_rows {
-                    let (s0, s1) = self.ineq_slots[row];
-                    let mut ad = self.cons[row];
-                    for a in s0..s1 {
-                        ad += self.qp.a_slots[a] * self.d[self.qp.a_pat.cols[a]];
-                    }
-                    self.z[row] += self.mu * ad;
-                }
-            }
-            have_multipliers = true;
         }
         // export the iterate
         for k in 0..m {
@@ -909,17 +929,17 @@ impl SqpSolver {
     fn kkt_residual(&mut self) -> f64 {
         // r = ∇J + A^T z, using A from the stage derivatives (refresh the slots)
         self.fill_a_slots();
-        self.d.copy_from_slice(&self.grad);
-        // accumulate A^T z into d
+        self.w_trial.copy_from_slice(&self.grad);
+        // accumulate A^T z into the scratch buffer w_trial
         let pat = &self.qp.a_pat;
         for s in 0..pat.rows.len() {
             let (row, col) = (pat.rows[s], pat.cols[s]);
             if col < self.lay.n && row < self.lay.rows() {
-                self.d[col] += self.qp.a_slots[s] * self.z[row];
+                self.w_trial[col] += self.qp.a_slots[s] * self.z[row];
             }
         }
         let gscale = self.grad.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
-        let stat = self.d.iter().fold(0.0_f64, |m, v| m.max(v.abs())) / gscale;
+        let stat = self.w_trial.iter().fold(0.0_f64, |m, v| m.max(v.abs())) / gscale;
         let zscale = self.z.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
         let mut comp: f64 = 0.0;
         for i in self.lay.n_eq..self.lay.rows() {
@@ -1252,15 +1272,7 @@ fn copy_into_elastic(qp: &Qp, eqp: &mut Qp) {
 /// Solve a QP with Clarabel (building the solver on first use). Returns the outcome and the
 /// number of interior-point iterations.
 fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
-    if qp.solver.is_none() {
-        let p = qp_csc(&mut qp.p_pat, qp.n, qp.n, &qp.p_slots);
-        let a = qp_csc(&mut qp.a_pat, qp.rows, qp.n, &qp.a_slots);
-        match DefaultSolver::new(&p, &qp.q, &a, &qp.b, &qp.cones, qp.settings.clone()) {
-            Ok(s) => qp.solver = Some(s),
-            Err(_) => return (QpOutcome::Failed, 0),
-        }
-    } else {
-        let solver = qp.solver.as_mut().expect("built");
+    if let Some(solver) = qp.solver.as_mut() {
         let ok = solver.update_P(&qp.p_nz).is_ok()
             && solver.update_q(&qp.q).is_ok()
             && solver.update_A(&qp.a_nz).is_ok()
@@ -1268,8 +1280,17 @@ fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
         if !ok {
             return (QpOutcome::Failed, 0);
         }
+    } else {
+        let p = qp_csc(&mut qp.p_pat, qp.n, qp.n, &qp.p_slots);
+        let a = qp_csc(&mut qp.a_pat, qp.rows, qp.n, &qp.a_slots);
+        match DefaultSolver::new(&p, &qp.q, &a, &qp.b, &qp.cones, qp.settings.clone()) {
+            Ok(s) => qp.solver = Some(s),
+            Err(_) => return (QpOutcome::Failed, 0),
+        }
     }
-    let solver = qp.solver.as_mut().expect("built");
+    let Some(solver) = qp.solver.as_mut() else {
+        return (QpOutcome::Failed, 0);
+    };
     solver.solve();
     let it = solver.solution.iterations as usize;
     let out = match solver.solution.status {

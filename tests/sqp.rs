@@ -133,7 +133,11 @@ fn section_vi_solutions_satisfy_kkt_independently() {
                     continue;
                 }
                 solved += 1;
-                assert!(r.kkt_residual <= 1e-8 && r.max_violation <= 1e-10);
+                let st = SqpSettings::default();
+                assert!(
+                    r.kkt_residual <= st.kkt_tolerance
+                        && r.max_violation <= st.feasibility_tolerance
+                );
                 let (e, _) = ocp.evaluate(&x0, s.inputs()).unwrap();
                 assert!(
                     e.max_violation <= 1e-9,

@@ -43,6 +43,9 @@ pub struct ControllerSettings {
     pub accept_tolerance: f64,
     /// Fractions of the wheel-speed limit used by the path-following multistart guesses.
     pub multistart_speeds: [f64; 2],
+    /// SQP iteration cap of a warm step (the cold multistart uses `sqp.max_iterations`). A warm
+    /// step that needs more is cut short: the certified candidate covers it.
+    pub warm_max_iterations: usize,
 }
 
 impl Default for ControllerSettings {
@@ -51,8 +54,9 @@ impl Default for ControllerSettings {
             sqp: SqpSettings::default(),
             normalize_heading: true,
             nominal_tolerance: 1e-6,
-            accept_tolerance: 1e-8,
+            accept_tolerance: 1e-7,
             multistart_speeds: [1.0, 0.5],
+            warm_max_iterations: 20,
         }
     }
 }
@@ -66,6 +70,12 @@ impl ControllerSettings {
         self.sqp.validate()?;
         crate::error::check_positive("nominal_tolerance", self.nominal_tolerance)?;
         crate::error::check_positive("accept_tolerance", self.accept_tolerance)?;
+        if self.warm_max_iterations == 0 {
+            return Err(Error::InvalidArgument {
+                name: "warm_max_iterations",
+                reason: "must be >= 1".into(),
+            });
+        }
         for s in self.multistart_speeds {
             if !(s > 0.0 && s <= 1.0) {
                 return Err(Error::InvalidArgument {
@@ -486,13 +496,19 @@ impl Controller {
         };
         // warm start: the candidate when nominal, otherwise the previous plan shifted by one
         let rep = if nominal {
-            self.solver.solve(&xs, &self.cand_u, Some(&self.cand_x))
+            self.solver.solve_limited(
+                &xs,
+                &self.cand_u,
+                Some(&self.cand_x),
+                self.settings.warm_max_iterations,
+            )
         } else {
             let m = self.ocp.steps();
             let mut warm = self.plan_u.clone();
             warm.rotate_left(1);
             warm[m - 1] = Input::zeros();
-            self.solver.solve(&xs, &warm, None)
+            self.solver
+                .solve_limited(&xs, &warm, None, self.settings.warm_max_iterations)
         };
         let e = self
             .ocp

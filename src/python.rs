@@ -3,7 +3,8 @@
 //! Thin wrappers: every entry point converts its arguments (any array-like of floats, shape and
 //! finiteness checked here with an error naming the argument), calls the Rust core inside
 //! [`guarded`] (so a panic becomes `SolverError("internal error: ...")` and never reaches
-//! Python), and returns owned NumPy arrays. Solves, steps and simulations release the GIL
+//! Python), and returns new float64 NumPy arrays (the array attributes of the result objects
+//! `Solution`, `StepInfo`, `ClosedLoop` are created once, when the result is built). Solves, steps and simulations release the GIL
 //! (`py.detach`), so controllers can run in parallel threads.
 //!
 //! Errors: [`crate::Error::InvalidArgument`] and [`crate::Error::OutsideSet`] become `TmpcError`
@@ -202,7 +203,7 @@ fn matrix_arg<const R: usize, const C: usize>(
     Ok(SMatrix::from_row_slice(&data))
 }
 
-/// An `(n, 2)` array as `n` points; `(n, 2)` with `n >= min_rows`.
+/// An `(n, 2)` array as `n` points (the core checks `n`).
 fn points_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<Vector2<f64>>> {
     let (shape, data) = float_array(obj, name)?;
     if shape.len() != 2 || shape[1] != 2 {

@@ -81,6 +81,8 @@ pub struct SqpSettings {
     /// Tolerance on the scaled stationarity and complementarity.
     pub kkt_tolerance: f64,
     /// Tolerance on the largest constraint violation (dynamics in the max-norm, inequalities).
+    /// The default 1e-8 sits above the accuracy floor of the interior-point QP steps (~1e-9
+    /// absolute on these problems).
     pub feasibility_tolerance: f64,
     /// Optional wall-time budget for one solve.
     pub time_budget: Option<Duration>,
@@ -102,8 +104,8 @@ impl Default for SqpSettings {
     fn default() -> Self {
         Self {
             max_iterations: 100,
-            kkt_tolerance: 1e-8,
-            feasibility_tolerance: 1e-9,
+            kkt_tolerance: 1e-7,
+            feasibility_tolerance: 1e-8,
             time_budget: None,
             hessian: HessianMode::ExactAugmented,
             qp_max_iterations: 200,
@@ -378,6 +380,9 @@ pub struct SqpSolver {
     aug_rows: Vec<usize>,
     /// The penalty weight used in the last QP (0 if none).
     mu: f64,
+    /// Print one line per iteration to stderr (environment variable `TMPC_SQP_TRACE` set when
+    /// the solver was created).
+    trace: bool,
 }
 
 /// Sign/rows of D: `+u2 <= eta pi/dt`, `-u2 <= eta pi/dt`.
@@ -455,6 +460,7 @@ impl SqpSolver {
             ineq_slots,
             aug_rows: Vec::with_capacity(rows),
             mu: 0.0,
+            trace: std::env::var_os("TMPC_SQP_TRACE").is_some(),
             lay,
         })
     }
@@ -642,6 +648,19 @@ impl SqpSolver {
     ///
     /// The caller guarantees finite data of the right lengths (the controller checks them).
     pub fn solve(&mut self, x0: &State, inputs: &[Input], states: Option<&[State]>) -> SqpReport {
+        self.solve_limited(x0, inputs, states, self.settings.max_iterations)
+    }
+
+    /// [`SqpSolver::solve`] with an iteration cap that overrides
+    /// [`SqpSettings::max_iterations`] for this call (if smaller).
+    pub fn solve_limited(
+        &mut self,
+        x0: &State,
+        inputs: &[Input],
+        states: Option<&[State]>,
+        max_iterations: usize,
+    ) -> SqpReport {
+        let max_iterations = max_iterations.min(self.settings.max_iterations).max(1);
         let start = Instant::now();
         let (m, n_vars, n_rows) = (self.lay.m, self.lay.n, self.lay.rows());
         self.x0 = *x0;
@@ -691,7 +710,7 @@ impl SqpSolver {
                 report.status = SqpStatus::Converged;
                 break;
             }
-            if report.iterations >= self.settings.max_iterations {
+            if report.iterations >= max_iterations {
                 report.status = SqpStatus::IterationLimit;
                 break;
             }
@@ -772,8 +791,20 @@ impl SqpSolver {
                 self.rho = self.rho.max(self.settings.elastic_weight);
             }
             // line search
-            let phi0 = cost + self.rho * self.l1_infeasibility(&self.cons);
-            let dphi = self.directional_derivative();
+            // make the step a descent direction of the merit function: with
+            // D(phi) = g'd - rho (m0 - m1), rho >= g'd / (0.9 (m0 - m1)) gives D(phi) < 0
+            let (gd, m0, m1) = self.linearized_decrease();
+            if gd > 0.0 && m0 > self.settings.feasibility_tolerance && m0 - m1 > 0.0 {
+                self.rho = self.rho.max(1.1 * gd / (0.9 * (m0 - m1)));
+            }
+            let phi0 = cost + self.rho * m0;
+            let dphi = gd + self.rho * (m1 - m0);
+            if dphi >= 0.0 {
+                // no descent direction: the QP is at its accuracy floor (or inconsistent with
+                // the merit); stop rather than creep along a non-descent direction
+                report.status = SqpStatus::NumericalFailure;
+                break;
+            }
             let mut alpha = 1.0;
             let mut accepted = false;
             while alpha >= self.settings.min_step {
@@ -795,6 +826,13 @@ impl SqpSolver {
             if !accepted {
                 report.status = SqpStatus::NumericalFailure;
                 break;
+            }
+            if self.trace {
+                eprintln!(
+                    "sqp it {:3} cost {:.12e} viol {:.2e} kkt {:.2e} alpha {:.2e} dphi {:.2e} rho {:.1e} mu {:.1e} elastic {} qp_it {} |d| {:.2e}",
+                    report.iterations, cost, viol, kkt, alpha, dphi, self.rho, self.mu, elastic, outcome.1,
+                    self.d.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+                );
             }
             self.w.copy_from_slice(&self.w_trial);
         }
@@ -1166,8 +1204,9 @@ impl SqpSolver {
         scatter(&self.qp.a_pat, &self.qp.a_slots, &mut self.qp.a_nz);
     }
 
-    /// `∇J^T d + rho (m(d) - m(0))`, with `m` the l1 infeasibility of the linearization.
-    fn directional_derivative(&mut self) -> f64 {
+    /// `(∇J^T d, m(0), m(d))` with `m` the l1 infeasibility of the linearized constraints; the
+    /// merit's directional derivative is `∇J^T d + rho (m(d) - m(0))`.
+    fn linearized_decrease(&mut self) -> (f64, f64, f64) {
         let lay = &self.lay;
         self.ad.iter_mut().for_each(|v| *v = 0.0);
         let pat = &self.qp.a_pat;
@@ -1191,7 +1230,7 @@ impl SqpSolver {
             }
         }
         let gd: f64 = self.grad.iter().zip(&self.d).map(|(g, d)| g * d).sum();
-        gd + self.rho * (m1 - m0)
+        (gd, m0, m1)
     }
 
     /// Merit function at `w_trial` (evaluates values only; restores nothing).

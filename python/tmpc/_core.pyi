@@ -2,16 +2,19 @@
 
 Array arguments accept any array-like of real numbers (lists, tuples, integer or float arrays,
 non-contiguous views); shapes and finiteness are checked and a violation raises
-:class:`TmpcError` naming the argument. Every returned array is a new float64 ndarray.
+:class:`TmpcError` naming the argument. Returned arrays are new float64 ndarrays; the array
+attributes of :class:`Solution`, :class:`StepInfo` and :class:`ClosedLoop` are created once,
+when the result is built (the same object on every access).
 """
 
-from typing import Literal, Optional, TypedDict, final
+from typing import Literal, TypedDict, final
 
 import numpy as np
 import numpy.typing as npt
+from typing_extensions import TypeAlias
 
-_Array = npt.NDArray[np.float64]
-_Hessian = Literal["exact_augmented", "exact_projected", "gauss_newton"]
+_Array: TypeAlias = npt.NDArray[np.float64]
+_Hessian: TypeAlias = Literal["exact_augmented", "exact_projected", "gauss_newton"]
 
 __all__ = [
     "ClosedLoop",
@@ -61,7 +64,9 @@ class _Maneuver(TypedDict):
 class Robot:
     """Differential-drive robot: wheel diameter ``d``, track width ``b``, wheel speed limit."""
 
-    def __new__(cls, wheel_diameter: float, track_width: float, omega_max: float) -> Robot: ...
+    def __new__(
+        cls, wheel_diameter: float, track_width: float, omega_max: float
+    ) -> Robot: ...
     @property
     def wheel_diameter(self) -> float: ...
     @property
@@ -207,7 +212,7 @@ class Controller:
         normalize_heading: bool = True,
         max_iterations: int = 100,
         kkt_tolerance: float = 1e-8,
-        time_budget: Optional[float] = None,
+        time_budget: float | None = None,
         hessian: _Hessian = "exact_augmented",
     ) -> Controller: ...
     @property
@@ -235,19 +240,23 @@ class Controller:
     @property
     def kkt_tolerance(self) -> float: ...
     @property
-    def time_budget(self) -> Optional[float]: ...
+    def time_budget(self) -> float | None: ...
     @property
     def hessian(self) -> _Hessian: ...
     @property
-    def last_step(self) -> Optional[StepInfo]: ...
+    def last_step(self) -> StepInfo | None: ...
     def solve(self, x0: npt.ArrayLike) -> Solution:
         """Cold multistart solve of OCP (18) from ``x0``; releases the GIL."""
     def step(self, x: npt.ArrayLike) -> _Array:
         """The feedback ``mu(x)`` of (19), shape (2,); releases the GIL."""
     def reset(self) -> None: ...
     def constants(self) -> _ControllerConstants: ...
-    def stage_cost(self, x: npt.ArrayLike, u: npt.ArrayLike, terminal: bool = False) -> float: ...
-    def evaluate(self, x0: npt.ArrayLike, u_seq: npt.ArrayLike) -> tuple[float, float]: ...
+    def stage_cost(
+        self, x: npt.ArrayLike, u: npt.ArrayLike, terminal: bool = False
+    ) -> float: ...
+    def evaluate(
+        self, x0: npt.ArrayLike, u_seq: npt.ArrayLike
+    ) -> tuple[float, float]: ...
 
 def simulate(ctrl: Controller, x0: npt.ArrayLike, steps: int = 60) -> ClosedLoop:
     """Closed loop (20) from ``x0`` (resets the warm start first); releases the GIL."""

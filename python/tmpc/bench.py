@@ -1,0 +1,129 @@
+"""Python call overhead of :meth:`tmpc.Controller.step` and step-time percentiles.
+
+Runs the closed loops of Section VI (the three initial states (26), 60 steps each, repeated
+until at least ``--min-steps`` warm steps are collected) for each horizon and, for every warm
+call ``u = ctrl.step(x)``, compares the wall time seen from Python with the time the Rust core
+measured for the same step (``ctrl.last_step.solve_time``). The difference is the cost of the
+binding: argument conversion and checks, releasing and re-acquiring the GIL, locking the
+controller and building the returned array. Cold steps (first step of each loop) are excluded.
+
+Usage::
+
+    python -m tmpc.bench [--min-steps 1000] [--horizons 1 5]
+
+Prints a table; makes no assertions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["PERCENTILES", "main", "measure"]
+
+#: Percentiles printed for the step times.
+PERCENTILES: tuple[float, ...] = (50.0, 90.0, 99.0, 100.0)
+
+
+def measure(
+    horizon: int, min_steps: int = 1000, steps_per_loop: int = 60
+) -> dict[str, Any]:
+    """Time warm ``ctrl.step`` calls along the Section VI closed loops.
+
+    Parameters
+    ----------
+    horizon : int
+        Prediction horizon ``N``.
+    min_steps : int
+        Collect at least this many warm steps.
+    steps_per_loop : int
+        Closed-loop steps per run (the controller is reset between runs).
+
+    Returns
+    -------
+    dict
+        ``wall`` and ``rust``: arrays of per-step times [s] (same calls), ``overhead``:
+        ``wall - rust`` [s], ``paths``: the path of each step.
+    """
+    import tmpc
+    from tmpc import paper
+
+    ctrl = paper.controller(horizon)
+    wall: list[float] = []
+    rust: list[float] = []
+    paths: list[str] = []
+    while len(wall) < min_steps:
+        for x0 in paper.INITIAL_STATES:
+            ctrl.reset()
+            x = np.array(x0, dtype=float)
+            for _ in range(steps_per_loop):
+                t0 = time.perf_counter()
+                u = ctrl.step(x)
+                t1 = time.perf_counter()
+                info = ctrl.last_step
+                if info is None:  # step() always records a report
+                    raise RuntimeError("ctrl.last_step is None after ctrl.step")
+                if info.path != "cold":
+                    wall.append(t1 - t0)
+                    rust.append(info.solve_time)
+                    paths.append(info.path)
+                x = tmpc.discretize(x, u, ctrl.dt)
+    w = np.array(wall)
+    r = np.array(rust)
+    return {"wall": w, "rust": r, "overhead": w - r, "paths": paths}
+
+
+def _us(a: np.ndarray, q: float) -> str:
+    return f"{np.percentile(a, q) * 1e6:9.1f}"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark and print the table.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        Command-line arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit code 0.
+    """
+    p = argparse.ArgumentParser(
+        prog="python -m tmpc.bench", description=__doc__.split("\n")[0]
+    )
+    p.add_argument("--min-steps", type=int, default=1000, help="warm steps per horizon")
+    p.add_argument("--horizons", type=int, nargs="+", default=[1, 5], help="horizons N")
+    ns = p.parse_args(argv)
+
+    head = "  ".join(
+        f"p{q:g}".rjust(9) if q < 100 else "max".rjust(9) for q in PERCENTILES
+    )
+    print("Section VI closed loops, warm ctrl.step calls (times in microseconds)")
+    for n in ns.horizons:
+        m = measure(n, ns.min_steps)
+        k = m["wall"].size
+        fb = sum(p == "fallback" for p in m["paths"])
+        print(f"\nN = {n}: {k} warm steps ({fb} fallbacks)")
+        print(f"  {'':<22}{head}")
+        for label, a in (
+            ("step, wall (Python)", m["wall"]),
+            ("step, Rust solve_time", m["rust"]),
+            ("Python overhead", m["overhead"]),
+        ):
+            print(f"  {label:<22}" + "  ".join(_us(a, q) for q in PERCENTILES))
+        print(
+            f"  median Python overhead per step: {np.median(m['overhead']) * 1e6:.2f} us "
+            f"(median share of the step's wall time: "
+            f"{100 * np.median(m['overhead'] / m['wall']):.1f}%)"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -133,6 +133,9 @@ pub struct Solution {
     pub solve_time: Duration,
     /// Heading shift of Remark 3 applied to the start (`2 pi j`).
     pub heading_shift: f64,
+    /// True when no SQP run improved on the best initial guess and the guess itself (feasible by
+    /// construction) was returned.
+    pub from_guess: bool,
 }
 
 /// What one call of [`Controller::step`] did.
@@ -360,7 +363,7 @@ impl Controller {
     fn multistart(&mut self, x: &State) -> Result<Solution> {
         let start = Instant::now();
         let guesses = self.initial_guesses(x)?;
-        let mut best: Option<(SequenceEval, Vec<Input>, SqpReport)> = None;
+        let mut best: Option<(SequenceEval, Vec<Input>, SqpReport, bool)> = None;
         let mut converged = 0;
         let mut total_iterations = 0;
         let tol = self.settings.accept_tolerance;
@@ -376,19 +379,18 @@ impl Controller {
                 .ocp
                 .evaluate_into(x, self.solver.inputs(), &mut self.trial_x);
             let better =
-                |e: &SequenceEval, best: &Option<(SequenceEval, Vec<Input>, SqpReport)>| {
-                    e.max_violation <= tol && best.as_ref().is_none_or(|(b, _, _)| e.cost < b.cost)
+                |e: &SequenceEval, best: &Option<(SequenceEval, Vec<Input>, SqpReport, bool)>| {
+                    e.max_violation <= tol
+                        && best.as_ref().is_none_or(|(b, _, _, _)| e.cost < b.cost)
                 };
             if better(&e, &best) {
-                best = Some((e, self.solver.inputs().to_vec(), rep));
+                best = Some((e, self.solver.inputs().to_vec(), rep, false));
             }
             if better(&eg, &best) {
-                let mut r = rep;
-                r.status = SqpStatus::NumericalFailure;
-                best = Some((eg, g.clone(), r));
+                best = Some((eg, g.clone(), rep, true));
             }
         }
-        let (e, inputs, rep) = best.ok_or_else(|| {
+        let (e, inputs, rep, from_guess) = best.ok_or_else(|| {
             Error::NoAdmissibleInput("no feasible sequence found from any start".into())
         })?;
         let (_, states) = self.ocp.evaluate(x, &inputs)?;
@@ -403,6 +405,7 @@ impl Controller {
             total_iterations,
             solve_time: start.elapsed(),
             heading_shift: 0.0,
+            from_guess,
         })
     }
 
@@ -501,6 +504,7 @@ impl Controller {
                 &self.cand_u,
                 Some(&self.cand_x),
                 self.settings.warm_max_iterations,
+                true,
             )
         } else {
             let m = self.ocp.steps();
@@ -508,7 +512,7 @@ impl Controller {
             warm.rotate_left(1);
             warm[m - 1] = Input::zeros();
             self.solver
-                .solve_limited(&xs, &warm, None, self.settings.warm_max_iterations)
+                .solve_limited(&xs, &warm, None, self.settings.warm_max_iterations, false)
         };
         let e = self
             .ocp

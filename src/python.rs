@@ -492,7 +492,8 @@ pub struct PySolution {
     /// Their rollout with the exact model, shape (N+5, 3), headings in the caller's frame.
     x: Py<PyArray2<f64>>,
     /// SQP status of the run that produced the sequence (``"converged"``, ``"iteration_limit"``,
-    /// ``"time_limit"``, ``"infeasible_subproblem"``, ``"numerical_failure"``).
+    /// ``"time_limit"``, ``"infeasible_subproblem"``, ``"numerical_failure"``), or
+    /// ``"initial_guess"`` when no run improved on the best (feasible) initial guess.
     status: String,
     /// SQP iterations of that run.
     iterations: usize,
@@ -520,7 +521,11 @@ impl PySolution {
             cost: s.cost,
             u: inputs_array(py, &s.inputs).unbind(),
             x: states_array(py, &s.states).unbind(),
-            status: s.sqp.status.as_str().to_string(),
+            status: if s.from_guess {
+                "initial_guess".to_string()
+            } else {
+                s.sqp.status.as_str().to_string()
+            },
             iterations: s.sqp.iterations,
             total_iterations: s.total_iterations,
             qp_iterations: s.sqp.qp_iterations,

@@ -383,6 +383,10 @@ pub struct SqpSolver {
     /// Print one line per iteration to stderr (environment variable `TMPC_SQP_TRACE` set when
     /// the solver was created).
     trace: bool,
+    /// Multipliers of the previous solve shifted by one stage (scratch).
+    z_shift: Vec<f64>,
+    /// Whether `z` holds the multipliers of a previous solve.
+    have_solved: bool,
 }
 
 /// Sign/rows of D: `+u2 <= eta pi/dt`, `-u2 <= eta pi/dt`.
@@ -461,6 +465,8 @@ impl SqpSolver {
             aug_rows: Vec::with_capacity(rows),
             mu: 0.0,
             trace: std::env::var_os("TMPC_SQP_TRACE").is_some(),
+            z_shift: vec![0.0; rows],
+            have_solved: false,
             lay,
         })
     }
@@ -648,19 +654,55 @@ impl SqpSolver {
     ///
     /// The caller guarantees finite data of the right lengths (the controller checks them).
     pub fn solve(&mut self, x0: &State, inputs: &[Input], states: Option<&[State]>) -> SqpReport {
-        self.solve_limited(x0, inputs, states, self.settings.max_iterations)
+        self.solve_limited(x0, inputs, states, self.settings.max_iterations, false)
+    }
+
+    /// Shift the multipliers of the last solve by one stage (as the inputs are shifted by the
+    /// controller), into `z_shift`. Rows that have no predecessor get zero.
+    fn shift_multipliers(&mut self) {
+        let lay = &self.lay;
+        let m = lay.m;
+        self.z_shift.iter_mut().for_each(|v| *v = 0.0);
+        for k in 0..m - 1 {
+            for i in 0..3 {
+                self.z_shift[3 + 3 * k + i] = self.z[3 + 3 * (k + 1) + i];
+            }
+            let (nu, nd, ng, nx, ne) = lay.stage_rows(k);
+            let (ou, od, og, ox, oe) = lay.stage_rows(k + 1);
+            if let (Some(nu), Some(ou)) = (nu, ou) {
+                self.z_shift[nu..nu + 4].copy_from_slice(&self.z[ou..ou + 4]);
+            }
+            self.z_shift[nd..nd + 2].copy_from_slice(&self.z[od..od + 2]);
+            self.z_shift[ng..ng + lay.nc].copy_from_slice(&self.z[og..og + lay.nc]);
+            if k >= 1 {
+                self.z_shift[nx..nx + lay.nc].copy_from_slice(&self.z[ox..ox + lay.nc]);
+                self.z_shift[ne..ne + 2].copy_from_slice(&self.z[oe..oe + 2]);
+            }
+        }
+        let t = 3 + 3 * m;
+        for i in 0..3 {
+            self.z_shift[t + i] = self.z[t + i];
+        }
     }
 
     /// [`SqpSolver::solve`] with an iteration cap that overrides
-    /// [`SqpSettings::max_iterations`] for this call (if smaller).
+    /// [`SqpSettings::max_iterations`] for this call (if smaller), and optionally the multipliers
+    /// of the previous solve shifted by one stage (for a warm start from a shifted sequence).
     pub fn solve_limited(
         &mut self,
         x0: &State,
         inputs: &[Input],
         states: Option<&[State]>,
         max_iterations: usize,
+        shift_multipliers: bool,
     ) -> SqpReport {
         let max_iterations = max_iterations.min(self.settings.max_iterations).max(1);
+        // multipliers of the previous solve, shifted: the exact Hessian of the Lagrangian from
+        // the first iteration of a warm start
+        let warm_multipliers = shift_multipliers && self.have_solved;
+        if warm_multipliers {
+            self.shift_multipliers();
+        }
         let start = Instant::now();
         let (m, n_vars, n_rows) = (self.lay.m, self.lay.n, self.lay.rows());
         self.x0 = *x0;
@@ -679,8 +721,13 @@ impl SqpSolver {
             x = model.f(&xk, &inputs[k]);
         }
         self.w[5 * m..5 * m + 3].copy_from_slice(self.ocp.target().as_slice());
-        self.z.iter_mut().for_each(|v| *v = 0.0);
+        if warm_multipliers {
+            self.z.copy_from_slice(&self.z_shift);
+        } else {
+            self.z.iter_mut().for_each(|v| *v = 0.0);
+        }
         self.rho = 1.0;
+        self.have_solved = true;
 
         let mut report = SqpReport {
             status: SqpStatus::IterationLimit,
@@ -694,7 +741,7 @@ impl SqpSolver {
         };
         let exact = self.settings.hessian != HessianMode::GaussNewton;
         self.fallbacks_to_projection = 0;
-        let mut have_multipliers = false;
+        let mut have_multipliers = warm_multipliers;
         loop {
             let cost = self.evaluate(true, exact);
             let viol = self.violation();
@@ -799,15 +846,16 @@ impl SqpSolver {
             }
             let phi0 = cost + self.rho * m0;
             let dphi = gd + self.rho * (m1 - m0);
-            if dphi >= 0.0 {
-                // no descent direction: the QP is at its accuracy floor (or inconsistent with
-                // the merit); stop rather than creep along a non-descent direction
-                report.status = SqpStatus::NumericalFailure;
-                break;
-            }
+            // without descent (the QP at its accuracy floor) only the full step is tried: no
+            // creeping along a non-descent direction
+            let min_step = if dphi >= 0.0 {
+                1.0
+            } else {
+                self.settings.min_step
+            };
             let mut alpha = 1.0;
             let mut accepted = false;
-            while alpha >= self.settings.min_step {
+            while alpha >= min_step {
                 for i in 0..n_vars {
                     self.w_trial[i] = self.w[i] + alpha * self.d[i];
                 }

@@ -79,9 +79,19 @@ fn tiny_time_budget_falls_back_and_converges() {
         ..Default::default()
     };
     let mut c = Controller::new(OcpSpec::paper(5), settings).unwrap();
+    // with no QP allowed, every warm step applies the certified candidate: as the fallback, or
+    // as the SQP result when the candidate already satisfies the KKT test with the shifted
+    // multipliers of the previous step
+    let mut x = paper_starts()[2];
+    let _ = c.step(&x).map(|u| x = c.ocp().model().f(&x, &u));
+    for _ in 0..40 {
+        let rep = c.step_report(&x).unwrap();
+        assert_eq!(rep.sqp.iterations, 0);
+        assert!(rep.path == StepPath::Fallback || rep.sqp.status == tmpc::SqpStatus::Converged);
+        assert!((rep.value - rep.candidate_cost).abs() <= 1e-12 * rep.value.max(1.0));
+        x = c.ocp().model().f(&x, &rep.input);
+    }
     let cl = check_loop(&mut c, &paper_starts()[2], 80, 1e-3);
-    // with no SQP iteration allowed every warm step applies the certified candidate
-    assert!(cl.paths[1..].iter().all(|p| *p == StepPath::Fallback));
     for (k, m) in cl.decrease_margins.iter().enumerate() {
         assert!(*m >= -1e-9 * cl.values[k].max(1.0), "k={k} margin {m}");
     }

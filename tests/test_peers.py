@@ -13,9 +13,7 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("casadi")
-pytest.importorskip("tmpc._core", reason="tmpc's Rust extension is not built")
-
+import casadi  # noqa: F401  (the bench extra; a missing install must fail, not skip)
 import tmpc
 from tmpc import peers
 

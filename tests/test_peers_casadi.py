@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-ca = pytest.importorskip("casadi")
+import casadi as ca
 from scipy.integrate import quad, solve_ivp
 
 _PEERS_PATH = Path(__file__).resolve().parents[1] / "python" / "tmpc" / "peers.py"
@@ -341,7 +341,7 @@ def test_other_solvers_reach_ipopt_value(ipopt_paper, solver):
         r = ocp.solve(x0)
         assert r.success, r.status
         assert abs(r.cost - ref.cost) <= 1e-6 * ref.cost, (r.cost, ref.cost)
-        assert r.violation <= 1e-8
+        assert r.violation <= 1e-9  # FATROP relaxes bounds by ~1e-8 unless tightened
 
 
 def test_warm_started_closed_loop_decreases_value():
@@ -370,3 +370,83 @@ def test_shift_solution_keeps_terminal_condition():
     assert np.array_equal(us[-1], np.zeros(2))
     assert np.allclose(xs[-1], PAPER.target) and np.allclose(xs[0], x1)
     assert np.allclose(P.simulate(PAPER, x1, us)[-1], PAPER.target, atol=1e-8)
+
+
+def _independent_violation(setup, horizon, x0, u, x):
+    """Per-family violation of (18), computed with this file's own formulas."""
+    M = horizon + 4
+    rob = setup.robot
+    dyn = 0.0
+    for k in range(M):
+        dyn = max(
+            dyn, float(np.max(np.abs(x[k + 1] - _closed_form_xi(setup.dt, x[k], u[k]))))
+        )
+    gv = 0.0
+    for k in range(M):
+        a = setup.dt * u[k, 1] / 2
+        tc = math.tan(a) / a if a != 0 else 1.0
+        p = x[k, :2] + setup.dt * u[k, 0] / 2 * tc * np.array(
+            [math.cos(x[k, 2]), math.sin(x[k, 2])]
+        )
+        gv = max(gv, float(np.max(setup.A @ p - setup.bvec)))
+    return {
+        "initial": float(np.max(np.abs(x[0] - x0))),
+        "dynamics": dyn,
+        "terminal": float(np.max(np.abs(x[M] - setup.target))),
+        "U": max(
+            0.0,
+            max(
+                2 * abs(u[k, 0]) + rob.track_width * abs(u[k, 1]) - rob.speed_bound
+                for k in range(horizon)
+            ),
+        ),
+        "D": max(0.0, float(np.max(np.abs(u[:, 1]) - setup.u2_max))),
+        "C": max(
+            0.0,
+            max(float(np.max(setup.A @ x[k, :2] - setup.bvec)) for k in range(1, M)),
+        ),
+        "E": max(0.0, float(np.max(np.abs(x[1:M, 2] - setup.target[2]) - math.pi))),
+        "g": max(0.0, gv),
+    }
+
+
+@pytest.mark.parametrize("solver", ["ipopt", "fatrop", "sqpmethod"])
+@pytest.mark.parametrize("setup", [PAPER, SECOND], ids=["paper", "second"])
+def test_nlp_encodes_every_constraint(setup, solver):
+    """The NLP handed to each solver measures every constraint family of (18) exactly."""
+    N = 2
+    ocp = P.CasadiOCP(setup, N, solver)
+    rng = np.random.default_rng(17)
+    lo = setup.vertices.min(axis=0) - 0.5
+    hi = setup.vertices.max(axis=0) + 0.5
+    seen = set()
+    for trial in range(40):
+        x0 = np.r_[rng.uniform(lo, hi), setup.target[2] + rng.uniform(-4, 4)]
+        u = np.c_[
+            rng.normal(scale=0.6, size=N + 4),
+            rng.normal(scale=0.9 * setup.u2_max, size=N + 4),
+        ]
+        if (
+            trial % 2
+        ):  # consistent states: only the inequality families and x_M are violated
+            x = P.simulate(setup, x0, u)
+        else:
+            x = np.c_[
+                rng.uniform(lo, hi, size=(N + 5, 2)),
+                setup.target[2] + rng.uniform(-4, 4, size=N + 5),
+            ]
+        x0_given = x[0] + (rng.normal(scale=0.1, size=3) if trial % 4 == 0 else 0.0)
+        ref = _independent_violation(setup, N, x0_given, u, x)
+        got = ocp.nlp_violation(x0_given, u, x)
+        mine = P.constraint_violation(setup, N, x0_given, u, x)
+        for fam, v in ref.items():
+            assert abs(got[fam] - v) <= 1e-7 * max(1.0, v), (fam, got[fam], v)
+            assert abs(mine[fam] - v) <= 1e-9 * max(1.0, v), (fam, mine[fam], v)
+            if v > 1e-3:
+                seen.add(fam)
+    # every family was exercised by some trajectory
+    assert seen == set(ref), set(ref) - seen
+    # and a feasible trajectory is feasible for the NLP
+    x0 = P.paper_starts()[0] if setup is PAPER else P.random_starts(setup, 1, seed=9)[0]
+    u_ok, x_ok = ocp.default_guess(x0)
+    assert ocp.nlp_violation(x0, u_ok, x_ok)["max"] <= 1e-9

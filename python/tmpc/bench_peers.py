@@ -142,8 +142,14 @@ class _TmpcRunner:
         if callable(v):
             v = v()
         if v is None or not hasattr(v, "iterations"):
-            return {"iterations": None, "success": None, "feasible": None,
-                    "cold": None, "fallback": None, "cost": None}
+            return {
+                "iterations": None,
+                "success": None,
+                "feasible": None,
+                "cold": None,
+                "fallback": None,
+                "cost": None,
+            }
         path = str(getattr(v, "path", ""))
         viol = getattr(v, "max_violation", None)
         return {
@@ -231,6 +237,7 @@ def _closed_loops(group: Group, runners, steps: int, tag: str) -> dict:
             "feasible": [],
             "cold_fallbacks": 0,
             "plan_fallbacks": 0,
+            "errors": [],
             "loops": [],
         }
         for n in names
@@ -247,11 +254,26 @@ def _closed_loops(group: Group, runners, steps: int, tag: str) -> dict:
             order = runners[k % len(runners) :] + runners[: k % len(runners)]
             for r in order:
                 x = xs[r.name]
-                t0 = time.perf_counter()
-                u = r.step(x)
-                dt = time.perf_counter() - t0
-                info = r.step_info()
                 d = rec[r.name]
+                t0 = time.perf_counter()
+                try:
+                    u = r.step(x)
+                except Exception as e:  # noqa: BLE001  (a solver error must not end the run)
+                    dt = time.perf_counter() - t0
+                    d["errors"].append(f"{label} step {k}: {type(e).__name__}: {e}")
+                    _log(f"{tag}: {r.name} raised {type(e).__name__}: {e}")
+                    u = np.zeros(2)
+                    info = {
+                        "iterations": None,
+                        "success": False,
+                        "feasible": False,
+                        "cold": None,
+                        "fallback": None,
+                        "cost": None,
+                    }
+                else:
+                    dt = time.perf_counter() - t0
+                    info = r.step_info()
                 if k == 0:
                     d["first_times"].append(dt)
                 else:
@@ -319,7 +341,17 @@ def _cold_values(group: Group, runners, tag: str) -> dict:
         _log(f"{tag}: cold V_N(x0) {si + 1}/{len(group.starts)} ({label})")
         order = runners[si % len(runners) :] + runners[: si % len(runners)]
         for r in order:
-            res = r.cold(np.array(x0, dtype=float))
+            try:
+                res = r.cold(np.array(x0, dtype=float))
+            except Exception as e:  # noqa: BLE001
+                _log(f"{tag}: {r.name} cold solve raised {type(e).__name__}: {e}")
+                res = {
+                    "cost": None,
+                    "success": False,
+                    "seconds": float("nan"),
+                    "iterations": None,
+                    "error": f"{type(e).__name__}: {e}",
+                }
             res["start"] = label
             out[r.name].append(res)
     return out
@@ -349,6 +381,7 @@ def _summarize(group: Group, loops: dict, cold: dict, ref: str) -> dict:
             "infeasible": int(sum(1 for s in feas if not s)) if feas else None,
             "cold_fallbacks": int(d["cold_fallbacks"]),
             "plan_fallbacks": int(d["plan_fallbacks"]),
+            "errors": len(d["errors"]),
             "reached_target": int(
                 sum(1 for lp in d["loops"] if lp["final_error"] < 1e-3)
             ),
@@ -478,7 +511,7 @@ def _markdown(result: dict) -> str:
                 f"{_fmt(e.get('median_ratio_to_ref'))} | {_fmt(e['iterations_median'])} | "
                 f"{_fmt(e['iterations_max'])} | {_fmt(e['not_converged'])} | "
                 f"{_fmt(e['infeasible'])} | {e['cold_fallbacks']} | "
-                f"{_fmt(e['first_step_median_ms'])} | {e['reached_target']} | {e['loops']} |"
+                f"{e['plan_fallbacks']} | {_fmt(e['first_step_median_ms'])} | {e['reached_target']} | {e['loops']} |"
             )
     lines += [
         "",
@@ -487,9 +520,9 @@ def _markdown(result: dict) -> str:
         (
             f"| group | solver | cold failures | max rel. diff to {ref} | max rel. excess "
             f"over {ref} | median cold solve s | (25) holds / checked loops | constraints "
-            "ok loops |"
+            "ok loops | step errors |"
         ),
-        "|---|---|---:|---:|---:|---:|---:|---:|",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for gname, g in result["groups"].items():
         for s, e in g["summary"].items():
@@ -498,7 +531,8 @@ def _markdown(result: dict) -> str:
                 f"{_fmt(e.get('cold_max_rel_diff_to_ref'), '.2e')} | "
                 f"{_fmt(e.get('cold_max_rel_excess_over_ref'), '.2e')} | "
                 f"{_fmt(e['cold_median_s'])} | {e['value_decrease_ok_loops']} / "
-                f"{e['value_decrease_checked_loops']} | {e['constraint_ok_loops']} |"
+                f"{e['value_decrease_checked_loops']} | {e['constraint_ok_loops']} | "
+                f"{e['errors']} |"
             )
     lines += [
         "",

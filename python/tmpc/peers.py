@@ -67,7 +67,6 @@ Two problem setups are provided: :func:`paper_setup` (Section VI of the paper) a
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -77,6 +76,8 @@ import casadi as ca
 import numpy as np
 
 __all__ = [
+    "FATROP_BOUND_SHRINK",
+    "SECOND_HORIZON",
     "SOLVERS",
     "CasadiController",
     "CasadiOCP",
@@ -92,6 +93,7 @@ __all__ = [
     "maneuvers",
     "paper_setup",
     "paper_starts",
+    "polygon_halfspaces",
     "random_starts",
     "second_setup",
     "shift_solution",
@@ -519,11 +521,14 @@ def constraint_violation(setup: Setup, horizon: int, x0, u, x) -> dict:
 def maneuvers(setup: Setup, xs) -> list[dict]:
     """Terminal maneuvers of the Lemma 2 proof from state ``xs`` to ``x*``.
 
-    For every ``gamma_j = atan2(x2* - x2, x1* - x1) + j pi`` within ``pi`` of both ``x3`` and
-    ``x3*`` the robot (i) rotates to ``gamma_j``, (ii) drives straight to the target position in
-    one step (forward for even ``j``, backward for odd ``j``), (iii) rotates to ``x3*``. A
-    rotation that does not fit in one step of ``D`` is split into two equal halves; both
-    placements of the split (first or second rotation) are returned when they are in ``D``.
+    For every ``gamma_j = atan2(x2* - x2, x1* - x1) + j pi`` within ``pi`` of ``x3*`` (so every
+    heading on the way stays in ``E``) the robot (i) rotates from ``x3`` to ``gamma_j``, (ii)
+    drives straight to the target position in one step (forward for even ``j``, backward for
+    odd ``j``), (iii) rotates to ``x3*``. A rotation that does not fit in one step of ``D`` is
+    split into two equal halves; both placements of the split (first or second rotation) are
+    returned when every step is in ``D``. Unlike (28a) of the proof, the first rotation may
+    exceed ``pi`` (up to ``2 eta pi``), which gives the turn "the other way round" when it is
+    shorter in cost.
 
     Returns:
         A list of dicts with keys ``u`` ((4, 2) inputs), ``direction`` (+1 forward, -1 backward),
@@ -541,7 +546,9 @@ def maneuvers(setup: Setup, xs) -> list[dict]:
     seen = set()
     for j in range(-4, 5):
         gam = gamma0 + j * math.pi
-        if abs(gam - xt[2]) > math.pi + 1e-12 or abs(gam - xs[2]) > math.pi + 1e-12:
+        # gamma must lie in E; the rotation from x3 to gamma may exceed pi when it is split
+        # into two steps (the split checks below), unlike in (28a)
+        if abs(gam - xt[2]) > math.pi + 1e-12:
             continue
         direction = 1 if j % 2 == 0 else -1
         r1 = gam - xs[2]
@@ -846,7 +853,7 @@ class CasadiOCP:
         A = ca.DM(s.A)
         bvec = s.bvec
         J = 0
-        g, lbg, ubg, eq = [], [], [], []
+        g, lbg, ubg, eq, kind = [], [], [], [], []
         for k in range(M):
             xk, uk = X[k], U[k]
             J = J + (stage_cost(s, xk, uk) if k < N else stage_cost_phi(s, xk, uk))
@@ -855,6 +862,7 @@ class CasadiOCP:
             lbg += [0.0] * 3
             ubg += [0.0] * 3
             eq += [True] * 3
+            kind += ["dynamics"] * 3
             if k == 0 and self.pin == "constraints":
                 # x_0 = given start, as a stage-0 equality (bounds set in solve())
                 self._g_x0 = slice(len(lbg), len(lbg) + 3)
@@ -862,17 +870,20 @@ class CasadiOCP:
                 lbg += [0.0] * 3
                 ubg += [0.0] * 3
                 eq += [True] * 3
+                kind += ["initial"] * 3
             # (12): g(x_k, u_k) in C for all k
             g.append(ca.mtimes(A, g_point(s, xk, uk)))
             lbg += [-np.inf] * len(bvec)
             ubg += list(bvec)
             eq += [False] * len(bvec)
+            kind += ["g"] * len(bvec)
             # (3): x_k in C for k = 1..M-1 (x_0 is given)
             if k >= 1:
                 g.append(ca.mtimes(A, xk[0:2]))
                 lbg += [-np.inf] * len(bvec)
                 ubg += list(bvec)
                 eq += [False] * len(bvec)
+                kind += ["C"] * len(bvec)
             # (4): u_k in U for k < N, as |2 u1 + b u2| <= d w and |2 u1 - b u2| <= d w
             # (variable bounds when the inputs are wheel speeds)
             if k < N and self.inputs == "speeds":
@@ -885,38 +896,49 @@ class CasadiOCP:
                 lbg += [-rob.speed_bound] * 2
                 ubg += [rob.speed_bound] * 2
                 eq += [False, False]
+                kind += ["U", "U"]
             # (11): u_k in D, a linear constraint when the inputs are wheel speeds
             if self.inputs == "wheels":
                 g.append(uk[1])
                 lbg.append(-s.u2_max)
                 ubg.append(s.u2_max)
                 eq.append(False)
+                kind.append("D")
         if self.pin == "constraints":
             # x_M = x* as an equality on the last stage
             g.append(X[M])
             lbg += list(s.target)
             ubg += list(s.target)
             eq += [True] * 3
+            kind += ["terminal"] * 3
         self._lbg = np.array(lbg)
         self._ubg = np.array(ubg)
         lbw = np.full(nw, -np.inf)
         ubw = np.full(nw, np.inf)
+        wkind = ["free"] * nw
         for k in range(M):
             if self.inputs == "speeds":
                 # (11): u_k in D for every k
                 lbw[5 * k + 4] = -s.u2_max
                 ubw[5 * k + 4] = s.u2_max
+                wkind[5 * k + 4] = "D"
             elif k < N:
                 # (4): |d omega_i| <= d omega_max for k < N
                 lbw[self._ui(k)] = -rob.speed_bound
                 ubw[self._ui(k)] = rob.speed_bound
+                wkind[5 * k + 3 : 5 * k + 5] = ["U", "U"]
         for k in range(1, M):
             # (14): |x3 - x3*| <= pi for k = 1..M-1
             lbw[5 * k + 2] = s.target[2] - math.pi
             ubw[5 * k + 2] = s.target[2] + math.pi
+            wkind[5 * k + 2] = "E"
         if self.pin == "bounds":
             lbw[self._xi(M)] = s.target  # x_M = x*
             ubw[self._xi(M)] = s.target
+            wkind[self._xi(M)] = ["terminal"] * 3
+            wkind[self._xi(0)] = ["initial"] * 3
+        self._gkind = np.array(kind)
+        self._wkind = np.array(wkind)
         self._lbw = lbw
         self._ubw = ubw
         nlp = {"x": w, "f": J, "g": ca.vertcat(*g)}
@@ -962,6 +984,35 @@ class CasadiOCP:
             u = u @ self._T.T
         x = np.array([w[self._xi(k)] for k in range(self.M + 1)])
         return u, x
+
+    def nlp_violation(self, x0, u, x) -> dict:
+        """Violation of the NLP's own constraints (rows and bounds) at ``(u, x)``, by family.
+
+        Evaluates exactly what the solver sees (after the FATROP bound tightening), so tests
+        can check that the NLP encodes every constraint of (18). Keys as in
+        :func:`constraint_violation` (``initial``, ``dynamics``, ``terminal``, ``U``, ``D``,
+        ``C``, ``E``, ``g``) plus ``max``.
+        """
+        w = self.pack(u, x)
+        _, gv = self._nlp_fn(w)
+        gv = np.array(gv).ravel()
+        lbg, ubg = self._lbg.copy(), self._ubg.copy()
+        lbw, ubw = self._lbw.copy(), self._ubw.copy()
+        x0 = np.asarray(x0, dtype=float).reshape(3)
+        if self.pin == "bounds":
+            lbw[self._xi(0)] = x0
+            ubw[self._xi(0)] = x0
+        else:
+            lbg[self._g_x0] = x0
+            ubg[self._g_x0] = x0
+        vg = np.maximum(np.maximum(lbg - gv, gv - ubg), 0.0)
+        vw = np.maximum(np.maximum(lbw - w, w - ubw), 0.0)
+        out = {}
+        for name in ("initial", "dynamics", "terminal", "U", "D", "C", "E", "g"):
+            parts = [vg[self._gkind == name], vw[self._wkind == name]]
+            out[name] = float(max((np.max(p) for p in parts if p.size), default=0.0))
+        out["max"] = max(out.values())
+        return out
 
     def default_guess(self, x0) -> tuple[np.ndarray, np.ndarray]:
         """The first structured guess of :func:`initial_guesses` (``N`` zeros + maneuver)."""
@@ -1242,12 +1293,3 @@ def tmpc_controller(setup: Setup, horizon: int):
         R=np.array(setup.R),
         beta=setup.beta,
     )
-
-
-def _replace(setup: Setup, **changes) -> Setup:
-    """A copy of ``setup`` with some fields changed (``dataclasses.replace`` for Setup)."""
-    kw = {
-        fl.name: getattr(setup, fl.name) for fl in dataclasses.fields(setup) if fl.init
-    }
-    kw.update(changes)
-    return Setup(**kw)

@@ -10,10 +10,9 @@ from __future__ import annotations
 
 import math
 
+import casadi  # noqa: F401  (the bench extra; a missing install must fail, not skip)
 import numpy as np
 import pytest
-
-import casadi  # noqa: F401  (the bench extra; a missing install must fail, not skip)
 import tmpc
 from tmpc import peers
 

@@ -11,10 +11,9 @@ import math
 import sys
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
-
-import casadi as ca
 from scipy.integrate import quad, solve_ivp
 
 _PEERS_PATH = Path(__file__).resolve().parents[1] / "python" / "tmpc" / "peers.py"

@@ -126,8 +126,7 @@ pub fn maneuvers(
     check_state("x_tilde", x_tilde)?;
     check_state("target", target)?;
     check_positive("dt", dt)?;
-    // D stores its own dt only through eta pi / dt; recover it and compare.
-    let d_dt = d_set.eta() * PI / d_set.max_turn_rate();
+    let d_dt = d_set.dt();
     if (d_dt - dt).abs() > 1e-12 * dt {
         return Err(Error::InvalidArgument {
             name: "dt",

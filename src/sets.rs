@@ -406,6 +406,11 @@ impl TurnRateSet {
         self.eta
     }
 
+    /// The sampling period `dt` the set was built for.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
     /// The bound `eta pi / dt` on `|u2|`.
     pub fn max_turn_rate(&self) -> f64 {
         self.eta * PI / self.dt
@@ -488,6 +493,10 @@ pub(crate) fn aux_point_unchecked(dt: f64, x: &State, u: &Input) -> Vector2<f64>
 
 /// Value, 2x5 Jacobian and the two 5x5 component Hessians of g of (12) with respect to
 /// `z = (x1, x2, x3, u1, u2)` (Hessians zero unless `with_hessian`).
+///
+/// No argument checks (hot path): the caller guarantees finite data and `|dt u2 / 2| < pi/2`
+/// (true for every `u ∈ D`); outside that domain the values are meaningless. See
+/// [`aux_point`] for the checked version.
 pub fn aux_point_derivatives(
     dt: f64,
     x: &State,

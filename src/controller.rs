@@ -43,6 +43,15 @@ pub struct ControllerSettings {
     pub accept_tolerance: f64,
     /// Fractions of the wheel-speed limit used by the path-following multistart guesses.
     pub multistart_speeds: [f64; 2],
+    /// Number of random perturbations of the structured guesses added to the multistart.
+    pub multistart_perturbations: usize,
+    /// Seed of those perturbations (combined with the start state, so a solve is deterministic).
+    pub multistart_seed: u64,
+    /// Re-solves from small perturbations of the best multistart result (polishing).
+    pub multistart_polish: usize,
+    /// SQP iteration cap of each multistart run in the first phase (the most promising
+    /// unfinished runs are then continued with `sqp.max_iterations`).
+    pub multistart_iterations: usize,
     /// SQP iteration cap of a warm step (the cold multistart uses `sqp.max_iterations`). A warm
     /// step that needs more is cut short: the certified candidate covers it.
     pub warm_max_iterations: usize,
@@ -57,6 +66,10 @@ impl Default for ControllerSettings {
             accept_tolerance: 1e-7,
             multistart_speeds: [1.0, 0.5],
             warm_max_iterations: 20,
+            multistart_perturbations: 16,
+            multistart_seed: 0x7470_6d63,
+            multistart_polish: 4,
+            multistart_iterations: 25,
         }
     }
 }
@@ -70,6 +83,12 @@ impl ControllerSettings {
         self.sqp.validate()?;
         crate::error::check_positive("nominal_tolerance", self.nominal_tolerance)?;
         crate::error::check_positive("accept_tolerance", self.accept_tolerance)?;
+        if self.multistart_iterations == 0 {
+            return Err(Error::InvalidArgument {
+                name: "multistart_iterations",
+                reason: "must be >= 1".into(),
+            });
+        }
         if self.warm_max_iterations == 0 {
             return Err(Error::InvalidArgument {
                 name: "warm_max_iterations",
@@ -250,6 +269,16 @@ impl Controller {
     /// the OCP frame and the shift `2 pi j` that was subtracted.
     fn normalize(&self, name: &'static str, x: &State) -> Result<(State, f64)> {
         check_all_finite(name, x.as_slice())?;
+        if x[2].abs() > MAX_STATE_HEADING {
+            return Err(Error::InvalidArgument {
+                name,
+                reason: format!(
+                    "heading {:e} exceeds {MAX_STATE_HEADING:e} rad in magnitude: too large to \
+                     reduce by multiples of 2 pi accurately (Remark 3)",
+                    x[2]
+                ),
+            });
+        }
         self.ocp.workspace().check_point(name, &x.xy(), SET_TOL)?;
         let c = self.ocp.target()[2];
         let mut shift = 0.0;
@@ -282,7 +311,7 @@ impl Controller {
         let ocp = &self.ocp;
         let n = ocp.horizon();
         let ms = lemma2(ocp, x)?;
-        let mut guesses = Vec::with_capacity(ms.len() * 3);
+        let mut guesses = Vec::with_capacity(ms.len() * 4 + self.settings.multistart_perturbations);
         for m in &ms {
             guesses.push(guess_24(x, n, m));
             for &speed in &self.settings.multistart_speeds {
@@ -290,8 +319,115 @@ impl Controller {
                     guesses.push(g);
                 }
             }
+            if let Some(g) = self.spread_guess(m) {
+                guesses.push(g);
+            }
+        }
+        // split variants often share their path: drop repeated guesses
+        let mut unique: Vec<Vec<Input>> = Vec::with_capacity(guesses.len());
+        for g in guesses {
+            let seen = unique.iter().any(|h| {
+                h.iter()
+                    .zip(&g)
+                    .all(|(a, b)| (a - b).amax() <= 1e-12 * (1.0 + a.amax()))
+            });
+            if !seen {
+                unique.push(g);
+            }
+        }
+        let mut guesses = unique;
+        // seeded random perturbations of the structured guesses (an independent search for
+        // other local minima; deterministic for a given state)
+        let structured = guesses.len();
+        let uset = ocp.input_set();
+        let turn = ocp.turn_rate_set().max_turn_rate();
+        let (s1, s2) = (
+            MULTISTART_NOISE * 0.5 * uset.limit(),
+            MULTISTART_NOISE * turn.min(uset.limit() / uset.track_width()),
+        );
+        let mut rng = SplitMix64::new(
+            self.settings.multistart_seed
+                ^ x[0].to_bits()
+                ^ x[1].to_bits().rotate_left(21)
+                ^ x[2].to_bits().rotate_left(42),
+        );
+        for p in 0..self.settings.multistart_perturbations {
+            if structured == 0 {
+                break;
+            }
+            let mut g = guesses[p % structured].clone();
+            for u in g.iter_mut() {
+                u[0] += s1 * rng.normal();
+                // stay in D: g of (12) is defined for |dt u2 / 2| < pi / 2 only
+                u[1] = (u[1] + s2 * rng.normal()).clamp(-turn, turn);
+            }
+            guesses.push(g);
         }
         Ok(guesses)
+    }
+
+    /// Drive the path of maneuver `m` (rotation, straight drive, rotation) over all `N + 4`
+    /// steps, each step one motion, the steps shared out in proportion to the time each motion
+    /// needs at the limits of U∩D. Not necessarily feasible (U may be exceeded); a start only.
+    fn spread_guess(&self, m: &Maneuver) -> Option<Vec<Input>> {
+        let ocp = &self.ocp;
+        let dt = ocp.model().dt();
+        let uset = ocp.input_set();
+        let d_turn = ocp.turn_rate_set().max_turn_rate();
+        let max_turn = (uset.limit() / uset.track_width()).min(d_turn);
+        let max_speed = 0.5 * uset.limit();
+        let segs = segments(m, dt);
+        if segs.is_empty() {
+            return None;
+        }
+        let steps = ocp.steps();
+        // minimum steps per motion (D bounds each rotation step) and the time each needs
+        let mins: Vec<usize> = segs
+            .iter()
+            .map(|&(rot, a)| {
+                if rot {
+                    (a.abs() / (d_turn * dt)).ceil().max(1.0) as usize
+                } else {
+                    1
+                }
+            })
+            .collect();
+        if mins.iter().sum::<usize>() > steps {
+            return None;
+        }
+        let times: Vec<f64> = segs
+            .iter()
+            .map(|&(rot, a)| a.abs() / if rot { max_turn } else { max_speed })
+            .collect();
+        let total: f64 = times.iter().sum();
+        let mut alloc: Vec<usize> = mins.clone();
+        let mut free = steps - mins.iter().sum::<usize>();
+        // hand out the remaining steps one at a time to the motion with the largest time per step
+        while free > 0 {
+            let (i, _) = times
+                .iter()
+                .enumerate()
+                .map(|(i, t)| (i, t / alloc[i] as f64))
+                .fold((0, f64::NEG_INFINITY), |a, b| if b.1 > a.1 { b } else { a });
+            if total == 0.0 {
+                break;
+            }
+            alloc[i] += 1;
+            free -= 1;
+        }
+        let mut inputs = Vec::with_capacity(steps);
+        for (&(rot, a), &k) in segs.iter().zip(&alloc) {
+            let per = a / k as f64 / dt;
+            for _ in 0..k {
+                inputs.push(if rot {
+                    Input::new(0.0, per)
+                } else {
+                    Input::new(per, 0.0)
+                });
+            }
+        }
+        inputs.resize(steps, Input::zeros());
+        Some(inputs)
     }
 
     /// Follow the path of maneuver `m` for the first `N` steps at `speed` times the largest
@@ -363,14 +499,17 @@ impl Controller {
     fn multistart(&mut self, x: &State) -> Result<Solution> {
         let start = Instant::now();
         let guesses = self.initial_guesses(x)?;
-        let mut best: Option<(SequenceEval, Vec<Input>, SqpReport, bool)> = None;
+        let mut best: Option<Candidate> = None;
         let mut converged = 0;
         let mut total_iterations = 0;
         let tol = self.settings.accept_tolerance;
+        // phase 1: every start with a short iteration cap
+        let cap = self.settings.multistart_iterations;
+        let mut unfinished: Vec<(f64, Vec<Input>, Vec<State>)> = Vec::new();
         for g in &guesses {
-            // the guess itself is feasible: keep it as the fallback
+            // a feasible guess is itself a candidate (the fallback of the fallback)
             let (eg, _) = self.ocp.evaluate(x, g)?;
-            let rep = self.solver.solve(x, g, None);
+            let rep = self.solver.solve_limited(x, g, None, cap, false);
             total_iterations += rep.iterations;
             if rep.status == SqpStatus::Converged {
                 converged += 1;
@@ -378,16 +517,63 @@ impl Controller {
             let e = self
                 .ocp
                 .evaluate_into(x, self.solver.inputs(), &mut self.trial_x);
-            let better =
-                |e: &SequenceEval, best: &Option<(SequenceEval, Vec<Input>, SqpReport, bool)>| {
-                    e.max_violation <= tol
-                        && best.as_ref().is_none_or(|(b, _, _, _)| e.cost < b.cost)
-                };
-            if better(&e, &best) {
+            if better(&e, &best, tol) {
                 best = Some((e, self.solver.inputs().to_vec(), rep, false));
             }
-            if better(&eg, &best) {
+            if better(&eg, &best, tol) {
                 best = Some((eg, g.clone(), rep, true));
+            }
+            if rep.status == SqpStatus::IterationLimit
+                && rep.max_violation <= UNFINISHED_MAX_VIOLATION
+            {
+                unfinished.push((
+                    rep.cost,
+                    self.solver.inputs().to_vec(),
+                    self.solver.states().to_vec(),
+                ));
+            }
+        }
+        // phase 2: continue the most promising unfinished runs (cheaper than the best so far)
+        unfinished.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (cost, u, xs) in unfinished.iter().take(MULTISTART_CONTINUED) {
+            if best.as_ref().is_some_and(|(b, _, _, _)| *cost >= b.cost) {
+                break;
+            }
+            let rep = self.solver.solve(x, u, Some(xs));
+            total_iterations += rep.iterations;
+            let e = self
+                .ocp
+                .evaluate_into(x, self.solver.inputs(), &mut self.trial_x);
+            if better(&e, &best, tol) {
+                best = Some((e, self.solver.inputs().to_vec(), rep, false));
+            }
+        }
+        // polish: small seeded perturbations of the best result, re-solved, to leave saddle
+        // points and slowly converging stretches of the best basin
+        if let Some((_, base, _, _)) = best.as_ref() {
+            let base = base.clone();
+            let uset = self.ocp.input_set();
+            let turn = self.ocp.turn_rate_set().max_turn_rate();
+            let (s1, s2) = (
+                MULTISTART_POLISH_NOISE * 0.5 * uset.limit(),
+                MULTISTART_POLISH_NOISE * turn.min(uset.limit() / uset.track_width()),
+            );
+            let mut rng =
+                SplitMix64::new(self.settings.multistart_seed.rotate_left(7) ^ state_seed(x));
+            for _ in 0..self.settings.multistart_polish {
+                let mut g = base.clone();
+                for u in g.iter_mut() {
+                    u[0] += s1 * rng.normal();
+                    u[1] = (u[1] + s2 * rng.normal()).clamp(-turn, turn);
+                }
+                let rep = self.solver.solve(x, &g, None);
+                total_iterations += rep.iterations;
+                let e = self
+                    .ocp
+                    .evaluate_into(x, self.solver.inputs(), &mut self.trial_x);
+                if better(&e, &best, tol) {
+                    best = Some((e, self.solver.inputs().to_vec(), rep, false));
+                }
             }
         }
         let (e, inputs, rep, from_guess) = best.ok_or_else(|| {
@@ -543,6 +729,84 @@ impl Controller {
         };
         self.last = Some(report);
         Ok(report)
+    }
+}
+
+/// The motions of a Lemma 2 maneuver as `(is_rotation, amount)` (rad or m), consecutive steps of
+/// the same kind merged.
+fn segments(m: &Maneuver, dt: f64) -> Vec<(bool, f64)> {
+    let mut segs: Vec<(bool, f64)> = Vec::with_capacity(4);
+    for u in &m.inputs {
+        let (rot, amount) = if u[0] == 0.0 {
+            (true, u[1] * dt)
+        } else {
+            (false, u[0] * dt)
+        };
+        if amount == 0.0 {
+            continue;
+        }
+        match segs.last_mut() {
+            Some((r, a)) if *r == rot => *a += amount,
+            _ => segs.push((rot, amount)),
+        }
+    }
+    segs
+}
+
+/// Relative size of the random perturbations of the multistart (fraction of the largest
+/// speed and turn rate of U∩D).
+pub const MULTISTART_NOISE: f64 = 0.5;
+
+/// A multistart candidate: rollout evaluation, inputs, SQP report, whether it is a guess.
+type Candidate = (SequenceEval, Vec<Input>, SqpReport, bool);
+
+/// Whether `e` is feasible (to `tol`) and cheaper than the best candidate so far.
+fn better(e: &SequenceEval, best: &Option<Candidate>, tol: f64) -> bool {
+    e.max_violation <= tol && best.as_ref().is_none_or(|(b, _, _, _)| e.cost < b.cost)
+}
+
+/// Unfinished multistart runs whose (multiple-shooting) violation is below this are continued.
+pub const UNFINISHED_MAX_VIOLATION: f64 = 1e-2;
+/// How many unfinished multistart runs are continued to full convergence.
+pub const MULTISTART_CONTINUED: usize = 3;
+
+/// Largest heading magnitude (rad) of a measured state that Remark 3 reduces into E; at 1e9 rad
+/// the spacing of f64 is 1.2e-7 rad, beyond it the reduced heading loses accuracy.
+pub const MAX_STATE_HEADING: f64 = 1e9;
+
+/// A seed from a state rounded to 1e-9, so that states that differ by rounding only (e.g. after
+/// the heading shift of Remark 3) get the same multistart.
+fn state_seed(x: &State) -> u64 {
+    let q = |v: f64| ((v * 1e9).round() as i64) as u64;
+    q(x[0]) ^ q(x[1]).rotate_left(21) ^ q(x[2]).rotate_left(42)
+}
+
+/// Relative size of the perturbations of the polishing phase of the multistart.
+pub const MULTISTART_POLISH_NOISE: f64 = 0.05;
+
+/// SplitMix64 (Steele, Lea, Flood 2014): a small, seedable generator for the multistart
+/// perturbations, so the crate needs no random-number dependency.
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn new(seed: u64) -> Self {
+        Self(seed)
+    }
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in (0, 1).
+    fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    /// Standard normal (Box–Muller).
+    fn normal(&mut self) -> f64 {
+        let (a, b) = (self.uniform(), self.uniform());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
     }
 }
 

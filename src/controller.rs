@@ -66,7 +66,7 @@ impl Default for ControllerSettings {
             accept_tolerance: 1e-7,
             multistart_speeds: [1.0, 0.5],
             warm_max_iterations: 20,
-            multistart_perturbations: 16,
+            multistart_perturbations: 24,
             multistart_seed: 0x7470_6d63,
             multistart_polish: 4,
             multistart_iterations: 25,

@@ -102,7 +102,8 @@ def test_shapes_and_start(loops: Loops, case: Case) -> None:
     # V_N(x_0) is the cost of the predicted sequence, which is feasible and applied first
     cost, viol = ctrl.evaluate(cl.x[0], cl.predicted_u)
     assert cost == pytest.approx(cl.value[0], rel=1e-12)
-    assert viol <= 1e-8
+    # within the controller's acceptance tolerance for applied sequences (1e-7, README)
+    assert viol <= 1e-7
     np.testing.assert_allclose(cl.u[0], cl.predicted_u[0], rtol=0, atol=0)
 
 

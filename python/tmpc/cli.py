@@ -54,6 +54,10 @@ DELEGATED: dict[tuple[str, ...], Delegated] = {
     ("bench", "peers"): Delegated(
         "tmpc.bench_peers", "compare tmpc against peer solvers (tmpc.bench_peers)"
     ),
+    ("bench", "multistart"): Delegated(
+        "tmpc.multistart_check",
+        "issue 3 check: tmpc's cold multistart vs an IPOPT multistart (tmpc.multistart_check)",
+    ),
     ("campaign",): Delegated(
         "tmpc.campaign", "run an experiment campaign (tmpc.campaign)"
     ),

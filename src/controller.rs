@@ -69,7 +69,7 @@ impl Default for ControllerSettings {
             multistart_perturbations: 24,
             multistart_seed: 0x7470_6d63,
             multistart_polish: 4,
-            multistart_iterations: 25,
+            multistart_iterations: 15,
         }
     }
 }

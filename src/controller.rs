@@ -487,7 +487,7 @@ impl Controller {
             let mut cand = inputs.clone();
             cand.extend_from_slice(&t.inputs);
             let (e, _) = ocp.evaluate(x, &cand).ok()?;
-            if e.max_violation <= self.settings.accept_tolerance
+            if admissible(&e, self.settings.accept_tolerance)
                 && best.as_ref().is_none_or(|(c, _)| e.cost < *c)
             {
                 best = Some((e.cost, cand));
@@ -704,7 +704,7 @@ impl Controller {
             .ocp
             .evaluate_into(&xs, self.solver.inputs(), &mut self.trial_x);
         // the SQP result is applied when feasible and cheaper (or converged and not more expensive)
-        let use_sqp = e.max_violation <= tol
+        let use_sqp = admissible(&e, tol)
             && (e.cost < cand.cost || (rep.status == SqpStatus::Converged && e.cost <= cand.cost));
         let (path, value, viol) = if use_sqp {
             self.plan_u.copy_from_slice(self.solver.inputs());
@@ -762,7 +762,14 @@ type Candidate = (SequenceEval, Vec<Input>, SqpReport, bool);
 
 /// Whether `e` is feasible (to `tol`) and cheaper than the best candidate so far.
 fn better(e: &SequenceEval, best: &Option<Candidate>, tol: f64) -> bool {
-    e.max_violation <= tol && best.as_ref().is_none_or(|(b, _, _, _)| e.cost < b.cost)
+    admissible(e, tol) && best.as_ref().is_none_or(|(b, _, _, _)| e.cost < b.cost)
+}
+
+/// Whether a rolled-out sequence may be applied: the inequality constraints (input sets, X∩E,
+/// g ∈ C) hold to [`SET_TOL`], so the closed loop never leaves the set its next state is checked
+/// against, and the terminal equality holds to `tol` (the accept tolerance).
+fn admissible(e: &SequenceEval, tol: f64) -> bool {
+    e.inequality_violation <= SET_TOL && e.max_violation <= tol
 }
 
 /// Unfinished multistart runs whose (multiple-shooting) violation is below this are continued.

@@ -11,6 +11,15 @@ use nalgebra::{Matrix2, Matrix3, Vector2};
 /// Largest horizon accepted (the QP grows linearly with it; beyond this it is a typo).
 pub const MAX_HORIZON: usize = 10_000;
 
+/// Largest admissible magnitude of the target heading `x3*` (rad). Beyond it the heading
+/// rounding (ulp ~ 1e-10 rad at 1e6 rad) approaches the controller's absolute tolerances; wrap
+/// the target heading into `(-pi, pi]` instead.
+pub const MAX_TARGET_HEADING: f64 = 1e6;
+
+/// Largest admissible bound on one stage cost (see [`Ocp::new`]): weights, `beta` and `dt` whose
+/// costs could exceed it would make the cost of (18) overflow (every sequence "infeasible").
+pub const MAX_STAGE_COST: f64 = 1e100;
+
 /// Everything that defines OCP (18).
 #[derive(Debug, Clone, PartialEq)]
 pub struct OcpSpec {
@@ -70,13 +79,18 @@ pub struct SequenceEval {
     /// Largest constraint violation of (18) along the rollout (input sets, X∩E, g ∈ C, and the
     /// terminal equality in the max-norm), in the units of each constraint.
     pub max_violation: f64,
+    /// Largest violation of the inequality constraints alone (input sets, X∩E, g ∈ C): what
+    /// the applied trajectory itself would violate.
+    pub inequality_violation: f64,
 }
 
 impl Ocp {
     /// Validate a specification.
     ///
     /// # Errors
-    /// Bad parameters (see [`OcpSpec`]), horizon 0 or above [`MAX_HORIZON`], a target outside X.
+    /// Bad parameters (see [`OcpSpec`]), horizon 0 or above [`MAX_HORIZON`], a target outside X
+    /// or with a heading above [`MAX_TARGET_HEADING`] in magnitude, and weights, `beta` and `dt`
+    /// whose stage costs could exceed [`MAX_STAGE_COST`] (named `"Q, R, beta, dt"`).
     pub fn new(spec: OcpSpec) -> Result<Self> {
         if spec.horizon == 0 || spec.horizon > MAX_HORIZON {
             return Err(Error::InvalidArgument {
@@ -87,12 +101,50 @@ impl Ocp {
         check_positive("dt", spec.dt)?;
         check_positive("beta", spec.beta)?;
         check_all_finite("target", spec.target.as_slice())?;
+        if spec.target[2].abs() > MAX_TARGET_HEADING {
+            return Err(Error::InvalidArgument {
+                name: "target",
+                reason: format!(
+                    "heading {:e} exceeds {MAX_TARGET_HEADING:e} rad in magnitude (wrap it \
+                     into (-pi, pi])",
+                    spec.target[2]
+                ),
+            });
+        }
         let model = Discretization::new(spec.dt)?;
         let d_set = TurnRateSet::new(spec.eta, spec.dt)?;
         let e_set = HeadingSet::new(spec.target[2])?;
         let cost = StageCost::new(spec.q, spec.r, spec.dt, spec.beta, spec.target)?;
         spec.workspace
             .check_point("target", &spec.target.xy(), SET_TOL)?;
+        // Overflow guard: a bound on l_phi over X∩E and over the inputs a Lemma 2 maneuver can
+        // use (drives up to diam/dt, turns up to eta pi/dt) must be representable.
+        let diam = spec
+            .workspace
+            .vertices()
+            .iter()
+            .flat_map(|a| {
+                spec.workspace
+                    .vertices()
+                    .iter()
+                    .map(move |b| (a - b).norm())
+            })
+            .fold(0.0_f64, f64::max);
+        let lq = spec.q.symmetric_eigenvalues().max();
+        let lr = spec.r.symmetric_eigenvalues().max();
+        let (u1, u2) = (diam / spec.dt, spec.eta * std::f64::consts::PI / spec.dt);
+        let pi2 = std::f64::consts::PI * std::f64::consts::PI;
+        let worst =
+            spec.dt * (lq * (diam * diam + pi2) + (1.0 + spec.beta) * lr * (u1 * u1 + u2 * u2));
+        if worst.is_nan() || worst > MAX_STAGE_COST {
+            return Err(Error::InvalidArgument {
+                name: "Q, R, beta, dt",
+                reason: format!(
+                    "a stage cost can reach {worst:e} > {MAX_STAGE_COST:e} (the cost of (18) \
+                     would overflow); rescale the weights, beta or the sampling period"
+                ),
+            });
+        }
         Ok(Self {
             u_set: InputSet::new(&spec.robot),
             spec,
@@ -222,11 +274,15 @@ impl Ocp {
         }
         let terminal = (states[inputs.len()] - self.spec.target).amax();
         if !cost.is_finite() {
+            // overflow (or NaN from inf - inf): an infeasible sequence of infinite cost, so
+            // that every comparison of costs ranks it last
+            cost = f64::INFINITY;
             viol = f64::INFINITY;
         }
         SequenceEval {
             cost,
             max_violation: viol.max(terminal),
+            inequality_violation: viol,
         }
     }
 

@@ -26,7 +26,7 @@ use numpy::ndarray::{Array1, Array2};
 use numpy::prelude::*;
 use numpy::{AllowTypeChange, PyArray1, PyArray2, PyArrayLikeDyn, PyUntypedArray};
 use pyo3::create_exception;
-use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::exceptions::{PyOverflowError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -229,6 +229,55 @@ fn vector_arg(obj: &Bound<'_, PyAny>, name: &str) -> PyResult<Vec<f64>> {
     Ok(data)
 }
 
+/// A Python integer argument of any size: `Ok(v)` if it fits in an `i64`, `Err(text)` with its
+/// decimal text otherwise (so a huge value becomes a `TmpcError`, not an `OverflowError`).
+/// Wrong types keep Python's `TypeError`.
+#[derive(Clone)]
+struct BigInt(Result<i64, String>);
+
+impl<'a, 'py> FromPyObject<'a, 'py> for BigInt {
+    type Error = PyErr;
+
+    fn extract(obj: Borrowed<'a, 'py, PyAny>) -> PyResult<Self> {
+        match obj.extract::<i64>() {
+            Ok(v) => Ok(Self(Ok(v))),
+            Err(e) if e.is_instance_of::<PyOverflowError>(obj.py()) => Ok(Self(Err(obj
+                .str()
+                .map_or_else(|_| "?".into(), |s| s.to_string())))),
+            Err(e) => Err(e),
+        }
+    }
+}
+
+impl BigInt {
+    /// The value, if it lies in `lo..=hi`.
+    fn get(&self, name: &str, lo: i64, hi: i64) -> PyResult<i64> {
+        let range = if hi == i64::MAX {
+            format!(">= {lo}")
+        } else {
+            format!("in {lo}..={hi}")
+        };
+        match &self.0 {
+            Ok(v) if (lo..=hi).contains(v) => Ok(*v),
+            Ok(v) => Err(invalid(name, format!("must be {range}, got {v}"))),
+            Err(t) => Err(invalid(name, format!("must be {range}, got {t}"))),
+        }
+    }
+}
+
+/// Reject a non-finite result of finite arguments (IEEE overflow), naming the arguments.
+fn finite_result<T: AsRef<[f64]>>(v: T, names: &str) -> PyResult<T> {
+    if v.as_ref().iter().all(|x| x.is_finite()) {
+        Ok(v)
+    } else {
+        Err(TmpcError::new_err(format!(
+            "invalid arguments `{names}`: the result overflows (is not finite: {:?}); the \
+             arguments are too large",
+            v.as_ref()
+        )))
+    }
+}
+
 fn finite_arg(value: f64, name: &str) -> PyResult<f64> {
     if value.is_finite() {
         Ok(value)
@@ -370,7 +419,8 @@ impl PyRobot {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let u = input_arg(u, "u")?;
         let w = guarded(|| Ok(self.inner.wheel_speeds(&u)))?;
-        Ok(arr1(py, w.as_slice()))
+        let w = finite_result([w[0], w[1]], "u")?;
+        Ok(arr1(py, &w))
     }
 
     /// Inverse of (2): the input ``u`` that produces the wheel speeds ``w``; shape (2,).
@@ -381,7 +431,8 @@ impl PyRobot {
     ) -> PyResult<Bound<'py, PyArray1<f64>>> {
         let w = Vector2::from(fixed::<2>(w, "w")?);
         let u = guarded(|| Ok(self.inner.input_from_wheel_speeds(&w)))?;
-        Ok(arr1(py, u.as_slice()))
+        let u = finite_result([u[0], u[1]], "w")?;
+        Ok(arr1(py, &u))
     }
 
     fn __repr__(&self) -> String {
@@ -737,21 +788,23 @@ impl PyController {
     #[new]
     #[pyo3(signature = (
         robot, workspace, target, dt, horizon, eta, Q, R, beta, *,
-        normalize_heading = true, max_iterations = 100, kkt_tolerance = 1e-8,
+        normalize_heading = true, max_iterations = BigInt(Ok(100)), kkt_tolerance = 1e-8,
         time_budget = None, hessian = "exact_augmented"
-    ))]
+    ), text_signature = "(robot, workspace, target, dt, horizon, eta, Q, R, beta, *, \
+        normalize_heading=True, max_iterations=100, kkt_tolerance=1e-08, time_budget=None, \
+        hessian='exact_augmented')")]
     fn new(
         robot: PyRef<'_, PyRobot>,
         workspace: PyRef<'_, PyWorkspace>,
         target: &Bound<'_, PyAny>,
         dt: f64,
-        horizon: i64,
+        horizon: BigInt,
         eta: f64,
         Q: &Bound<'_, PyAny>,
         R: &Bound<'_, PyAny>,
         beta: f64,
         normalize_heading: bool,
-        max_iterations: i64,
+        max_iterations: BigInt,
         kkt_tolerance: f64,
         time_budget: Option<f64>,
         hessian: &str,
@@ -759,18 +812,8 @@ impl PyController {
         let target = state_arg(target, "target")?;
         let q = matrix_arg::<3, 3>(Q, "Q")?;
         let r = matrix_arg::<2, 2>(R, "R")?;
-        let horizon = usize::try_from(horizon).map_err(|_| {
-            invalid(
-                "horizon",
-                format!("must be in 1..={}, got {horizon}", crate::MAX_HORIZON),
-            )
-        })?;
-        let max_iterations = usize::try_from(max_iterations).map_err(|_| {
-            invalid(
-                "max_iterations",
-                format!("must be >= 1, got {max_iterations}"),
-            )
-        })?;
+        let horizon = horizon.get("horizon", 1, crate::MAX_HORIZON as i64)? as usize;
+        let max_iterations = max_iterations.get("max_iterations", 1, i64::MAX)? as usize;
         let time_budget = match time_budget {
             None => None,
             Some(s) if s.is_finite() && s > 0.0 => Some(
@@ -950,7 +993,8 @@ impl PyController {
         } else {
             StageKind::Regular
         };
-        guarded(|| Ok(self.ocp.cost().value(&x, &u, kind)))
+        let v = guarded(|| Ok(self.ocp.cost().value(&x, &u, kind)))?;
+        Ok(finite_result([v], "x, u")?[0])
     }
 
     /// Cost of (18) and largest constraint violation of the input sequence ``u_seq``
@@ -1003,16 +1047,15 @@ impl PyController {
 /// Closed-loop simulation (20) of ``ctrl`` from ``x0`` for ``steps`` steps with the exact model.
 /// Resets the controller's warm start first. Releases the GIL.
 #[pyfunction]
-#[pyo3(signature = (ctrl, x0, steps = 60))]
+#[pyo3(signature = (ctrl, x0, steps = BigInt(Ok(60))), text_signature = "(ctrl, x0, steps=60)")]
 fn simulate(
     py: Python<'_>,
     ctrl: &Bound<'_, PyController>,
     x0: &Bound<'_, PyAny>,
-    steps: i64,
+    steps: BigInt,
 ) -> PyResult<PyClosedLoop> {
     let x0 = state_arg(x0, "x0")?;
-    let steps = usize::try_from(steps)
-        .map_err(|_| invalid("steps", format!("must be >= 0, got {steps}")))?;
+    let steps = steps.get("steps", 0, i64::MAX)? as usize;
     let c = ctrl.get();
     let cl = py.detach(|| {
         c.with_inner(|inner| {
@@ -1036,7 +1079,8 @@ fn xi<'py>(
     let x = state_arg(x, "x")?;
     let u = input_arg(u, "u")?;
     let v = guarded(|| Ok(crate::xi(t, &x, &u)))?;
-    Ok(arr1(py, v.as_slice()))
+    let v = finite_result([v[0], v[1], v[2]], "t, x, u")?;
+    Ok(arr1(py, &v))
 }
 
 /// The exact discrete-time model ``f(x, u) = xi(dt, x, u)``; shape (3,).
@@ -1051,7 +1095,8 @@ fn discretize<'py>(
     let x = state_arg(x, "x")?;
     let u = input_arg(u, "u")?;
     let v = guarded(|| Ok(Discretization::new(dt)?.f(&x, &u)))?;
-    Ok(arr1(py, v.as_slice()))
+    let v = finite_result([v[0], v[1], v[2]], "x, u, dt")?;
+    Ok(arr1(py, &v))
 }
 
 /// (12): the auxiliary point ``g(x, u)`` of Lemma 1; shape (2,). Needs ``|dt u2 / 2| < pi/2``.
@@ -1066,7 +1111,8 @@ fn aux_point<'py>(
     let x = state_arg(x, "x")?;
     let u = input_arg(u, "u")?;
     let g = guarded(|| crate::aux_point(dt, &x, &u))?;
-    Ok(arr1(py, g.as_slice()))
+    let g = finite_result([g[0], g[1]], "x, u, dt")?;
+    Ok(arr1(py, &g))
 }
 
 /// The stage cost ``l(x, u)`` of (8) (exactly integrated), or ``l_phi(x, u) = l(x, u) +
@@ -1093,7 +1139,8 @@ fn stage_cost(
     } else {
         StageKind::Regular
     };
-    guarded(|| Ok(StageCost::new(q, r, dt, beta, target)?.value(&x, &u, kind)))
+    let v = guarded(|| Ok(StageCost::new(q, r, dt, beta, target)?.value(&x, &u, kind)))?;
+    Ok(finite_result([v], "x, u, dt, Q, R, target, beta")?[0])
 }
 
 /// Every admissible four-step terminal maneuver of Lemma 2 from ``x`` to ``target``: a list of

@@ -13,6 +13,11 @@ use std::f64::consts::PI;
 /// tests of converged solutions: constraint values up to this are accepted as satisfied.
 pub const SET_TOL: f64 = 1e-9;
 
+/// Largest admissible magnitude of a workspace coordinate (m). Beyond it the geometry tests
+/// lose precision (and overflow near 1e154), and position rounding (ulp ~ 1e-10 m at 1e6 m)
+/// would approach the controller's absolute feasibility tolerances (1e-7).
+pub const MAX_COORDINATE: f64 = 1e6;
+
 /// Relative size below which a polygon edge or turn counts as degenerate.
 const GEOMETRY_REL_TOL: f64 = 1e-12;
 
@@ -30,7 +35,8 @@ impl Workspace {
     /// Axis-aligned rectangle `[xmin, xmax] x [ymin, ymax]`.
     ///
     /// # Errors
-    /// Non-finite bounds or `xmin >= xmax`, `ymin >= ymax`.
+    /// Non-finite bounds, bounds above [`MAX_COORDINATE`] in magnitude, or `xmin >= xmax`,
+    /// `ymin >= ymax`.
     ///
     /// # Example
     /// ```
@@ -45,6 +51,7 @@ impl Workspace {
             ("ymax", ymax),
         ] {
             check_finite(name, v)?;
+            check_coordinate(name, v)?;
         }
         if xmin >= xmax {
             return Err(Error::InvalidArgument {
@@ -69,8 +76,9 @@ impl Workspace {
     /// Convex polygon from its vertices in order (either orientation).
     ///
     /// # Errors
-    /// Fewer than 3 vertices, non-finite coordinates, repeated or collinear consecutive vertices
-    /// (degenerate), a non-convex or self-intersecting vertex list.
+    /// Fewer than 3 vertices, non-finite coordinates or coordinates above [`MAX_COORDINATE`] in
+    /// magnitude, repeated or collinear consecutive vertices (degenerate), a non-convex or
+    /// self-intersecting vertex list.
     pub fn polygon(vertices: &[Vector2<f64>]) -> Result<Self> {
         let n = vertices.len();
         if n < 3 {
@@ -81,6 +89,9 @@ impl Workspace {
         }
         for v in vertices {
             check_all_finite("vertices", v.as_slice())?;
+            for &c in v.iter() {
+                check_coordinate("vertices", c)?;
+            }
         }
         let scale = vertices
             .iter()
@@ -310,6 +321,21 @@ impl Workspace {
                 reason: format!("position ({}, {}) is {v:.3e} outside", p[0], p[1]),
             })
         }
+    }
+}
+
+/// Reject a coordinate above [`MAX_COORDINATE`] in magnitude.
+fn check_coordinate(name: &'static str, v: f64) -> Result<()> {
+    if v.abs() <= MAX_COORDINATE {
+        Ok(())
+    } else {
+        Err(Error::InvalidArgument {
+            name,
+            reason: format!(
+                "coordinate {v:e} exceeds {MAX_COORDINATE:e} m in magnitude (the workspace is \
+                 too large for the tolerances of tmpc; change the unit of length)"
+            ),
+        })
     }
 }
 

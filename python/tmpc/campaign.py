@@ -1,0 +1,1631 @@
+"""Randomized closed-loop campaigns, faults and disturbances (issue 6).
+
+``python -m tmpc campaign --out DIR [--starts 1000] [--seed 0] [--setups paper,wide,pentagon]
+[--horizons 1 3 5] [--steps 80] [--workers N] [--scheduler ADDRESS] [--quick] [--faults]``
+
+For every setup of :data:`SETUPS` and every horizon ``N``, the closed loop (20) is run from
+``--starts`` random initial states in X∩E: positions uniform in the workspace C (rejection
+sampling in its bounding box), headings uniform in ``[x3* - pi, x3* + pi]``. The starts depend
+only on ``--seed`` and the setup's name (the same starts for every ``N``; the first ``k`` starts
+of a larger campaign are the starts of a smaller one). Each run reports
+
+* whether it converged (``||x_K - x*|| <= 1e-3``, the heading difference wrapped to
+  ``(-pi, pi]``) and the step from which the error stays below ``1e-3``;
+* the largest continuous-time constraint violation (C, E, U, D), checked at 65 points of every
+  sampling period, independently of the core with numpy, exactly as ``ClosedLoop.max_violation``;
+* the steps where the value decrease (25) failed (margin ``< -1e-9 max(1, V_N(x_k))``);
+* the fallbacks, the step paths and SQP statuses (``Controller.last_step``) and step times.
+
+The work is cut into items of a few starts of one (setup, N, case); an item is a pure function
+of its fields, so results do not depend on where, in which order or in how many processes the
+items run. Items run on a local :class:`concurrent.futures.ProcessPoolExecutor` (all cores by
+default; every worker builds its own controllers) or, given ``--scheduler ADDRESS`` or a
+``distributed.Client``, on a Dask cluster (``client.map`` / ``client.gather``). Records are
+sorted by (setup, N, case, start) before aggregation. Everything but the wall times is identical
+between a local and a Dask run (:func:`deterministic`).
+
+**Faults and disturbances** (``--faults``, :data:`FAULT_CASES`) run on the first
+``--fault-starts`` starts: the SQP capped at one iteration, a 1 µs time budget (both with the
+exact model, so (25) is still checked; the first also with beta = 1.01 q/r, where Theorem 6
+guarantees (25)), wheel-speed errors of ±5 % (the commanded ``u`` is
+turned into wheel speeds by (2), each scaled by ``1 ± 0.05``, sign pattern by start index, and
+back), a one-step actuation delay (plain, and compensated by giving the controller
+``f(x_k, u_(k-1))``), and additive Gaussian measurement noise of several levels
+(the same standard deviation in metres on x1, x2 and in radians on x3). For each case the
+report gives the commanded inputs' largest load of U and D (never above 1), whether the
+controller raised for a measured state in X∩E (never), and the neighbourhood of x* reached:
+the largest error over the last 20 steps.
+
+**A disturbance that pushes the state out of X.** The controller is defined on X∩E (headings
+outside E are brought back by Remark 3): ``Controller.step`` raises ``TmpcError`` naming ``x``
+for a position outside C by more than 1e-9 m, and that is by design, the controller never
+extrapolates outside its domain. The campaign, acting as the robot's state estimator, projects
+such a measurement onto C (the nearest point of the polygon; the heading is kept) before
+calling the controller, and counts the event (``clipped_steps``, ``max_clip`` in metres). The
+simulated robot itself is not clipped: how far its true continuous-time path leaves C is
+reported as ``plant_max_outside``. Any exception the controller raises for a measured state in
+X∩E is recorded in ``errors`` (the goal, and what the tests check, is none).
+
+Python API: :func:`run_campaign`, :func:`run_faults`, :func:`write_report`,
+:func:`plot_starts`, :func:`sample_starts`, :func:`closed_loop`, :func:`main`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import json
+import math
+import multiprocessing
+import os
+import sys
+import threading
+import time
+import zlib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "CONVERGENCE_TOL",
+    "DECREASE_REL_TOL",
+    "DENSE_SAMPLES",
+    "FAULT_CASES",
+    "NOMINAL",
+    "SETUPS",
+    "TAIL_STEPS",
+    "VIOLATION_TOL",
+    "Case",
+    "Setup",
+    "WorkItem",
+    "closed_loop",
+    "deterministic",
+    "main",
+    "plot_starts",
+    "run_campaign",
+    "run_faults",
+    "run_item",
+    "sample_starts",
+    "summarize",
+    "work_items",
+    "write_report",
+]
+
+#: ``||x - x*||`` (heading difference wrapped to (-pi, pi]) below which a run has converged.
+CONVERGENCE_TOL: float = 1e-3
+#: (25) fails at step k if its margin is ``< -DECREASE_REL_TOL * max(1, V_N(x_k))``.
+DECREASE_REL_TOL: float = 1e-9
+#: A continuous-time violation above this (the core's ``SET_TOL``) counts as a violation.
+VIOLATION_TOL: float = 1e-9
+#: Sub-intervals per sampling period of the dense continuous-time check (65 points).
+DENSE_SAMPLES: int = 64
+#: The neighbourhood of x* reached is the largest error over this many final steps.
+TAIL_STEPS: int = 20
+#: Starts per work item (``--quick``: 2).
+CHUNK: int = 20
+
+
+# --- setups ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Setup:
+    """One campaign setup: robot, convex workspace (vertices), target and OCP parameters.
+
+    Attributes
+    ----------
+    name : str
+        Key in :data:`SETUPS`.
+    description : str
+        One line for the report.
+    wheel_diameter, track_width, omega_max : float
+        Robot parameters ``d`` [m], ``b`` [m], ``omega_max`` [rad/s].
+    vertices : tuple of (x, y)
+        Vertices of the workspace C, counter-clockwise.
+    target : (x1, x2, x3)
+        Target ``x*``.
+    dt, eta, beta : float
+        Sampling period, ``eta`` of D (11), terminal weight.
+    Q, R : tuple of tuples
+        Weights of the stage cost (8).
+    """
+
+    name: str
+    description: str
+    wheel_diameter: float
+    track_width: float
+    omega_max: float
+    vertices: tuple[tuple[float, float], ...]
+    target: tuple[float, float, float]
+    dt: float
+    eta: float
+    Q: tuple[tuple[float, ...], ...]
+    R: tuple[tuple[float, ...], ...]
+    beta: float
+
+    def robot(self) -> Any:
+        """Build the :class:`tmpc.Robot`."""
+        import tmpc
+
+        return tmpc.Robot(
+            wheel_diameter=self.wheel_diameter,
+            track_width=self.track_width,
+            omega_max=self.omega_max,
+        )
+
+    def workspace(self) -> Any:
+        """Build the :class:`tmpc.Workspace`."""
+        import tmpc
+
+        return tmpc.Workspace.polygon(np.array(self.vertices))
+
+    def controller(self, horizon: int, **settings: Any) -> Any:
+        """Build a :class:`tmpc.Controller` with horizon ``N`` and optional settings keywords."""
+        import tmpc
+
+        return tmpc.Controller(
+            self.robot(),
+            self.workspace(),
+            target=np.array(self.target),
+            dt=self.dt,
+            horizon=int(horizon),
+            eta=self.eta,
+            Q=np.array(self.Q),
+            R=np.array(self.R),
+            beta=self.beta,
+            **settings,
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready description."""
+        d = asdict(self)
+        d["vertices"] = [list(v) for v in self.vertices]
+        d["target"] = list(self.target)
+        d["Q"] = [list(r) for r in self.Q]
+        d["R"] = [list(r) for r in self.R]
+        return d
+
+
+def _diag(*v: float) -> tuple[tuple[float, ...], ...]:
+    return tuple(
+        tuple(float(v[i]) if i == j else 0.0 for j in range(len(v)))
+        for i in range(len(v))
+    )
+
+
+def _hexagon() -> tuple[tuple[float, float], ...]:
+    ang = (0.0, 1.1, 2.3, 3.3, 4.4, 5.4)
+    rad = (2.0, 1.8, 2.2, 1.9, 2.1, 1.7)
+    return tuple((r * math.cos(a), r * math.sin(a)) for a, r in zip(ang, rad))
+
+
+#: The campaign setups: Section VI; another robot and dt in a non-square rectangle with the
+#: target 0.15 m from an edge; a general convex hexagon with the target 0.033 m from an edge and
+#: an oblique target heading.
+SETUPS: dict[str, Setup] = {
+    "paper": Setup(
+        name="paper",
+        description="Section VI: d = b = 0.1 m, omega_max = 5/s, dt = 0.5 s, C = [-2, 2]^2, "
+        "x* = (1.5, 1.5, 0), eta = 0.75, Q = diag(1, 1, 0.2), R = diag(1.5, 0.5), beta = 10",
+        wheel_diameter=0.1,
+        track_width=0.1,
+        omega_max=5.0,
+        vertices=((-2.0, -2.0), (2.0, -2.0), (2.0, 2.0), (-2.0, 2.0)),
+        target=(1.5, 1.5, 0.0),
+        dt=0.5,
+        eta=0.75,
+        Q=_diag(1.0, 1.0, 0.2),
+        R=_diag(1.5, 0.5),
+        beta=10.0,
+    ),
+    "wide": Setup(
+        name="wide",
+        description="d = 0.15 m, b = 0.25 m, omega_max = 6/s, dt = 0.4 s, "
+        "C = [-2.5, 2.5] x [-1, 1], x* = (2.35, -0.2, pi/2) (0.15 m from the right edge), "
+        "eta = 0.6, Q = diag(2, 1, 0.5), R = diag(1, 0.2), beta = 20",
+        wheel_diameter=0.15,
+        track_width=0.25,
+        omega_max=6.0,
+        vertices=((-2.5, -1.0), (2.5, -1.0), (2.5, 1.0), (-2.5, 1.0)),
+        target=(2.35, -0.2, math.pi / 2),
+        dt=0.4,
+        eta=0.6,
+        Q=_diag(2.0, 1.0, 0.5),
+        R=_diag(1.0, 0.2),
+        beta=20.0,
+    ),
+    "pentagon": Setup(
+        name="pentagon",
+        description="Section VI robot, dt and weights in an irregular convex hexagon "
+        "(radii 1.7-2.2 m), x* = (1.0, 1.3, 2.0) (0.033 m from an edge, oblique heading)",
+        wheel_diameter=0.1,
+        track_width=0.1,
+        omega_max=5.0,
+        vertices=_hexagon(),
+        target=(1.0, 1.3, 2.0),
+        dt=0.5,
+        eta=0.75,
+        Q=_diag(1.0, 1.0, 0.2),
+        R=_diag(1.5, 0.5),
+        beta=10.0,
+    ),
+}
+
+
+# --- cases (nominal, faults, disturbances) ------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Case:
+    """A fault or disturbance applied to a closed loop (all defaults: the nominal loop).
+
+    Attributes
+    ----------
+    name : str
+        Key in the report.
+    description : str
+        One line for the report.
+    max_iterations : int or None
+        SQP iteration cap (``Controller(max_iterations=...)``); None: the default.
+    time_budget : float or None
+        SQP wall-time budget [s] (``Controller(time_budget=...)``); None: none.
+    wheel_error : float
+        Relative wheel-speed error: the robot turns its wheels at ``(1 + s_i e) omega_i`` of the
+        commanded ``omega_i`` (2), signs ``s_i`` from the start index (``++, +-, -+, --``).
+    noise : float
+        Standard deviation of the additive Gaussian measurement noise (m on x1, x2; rad on x3).
+    delay : int
+        Actuation delay in steps (0 or 1): the robot applies the previous command (0 first).
+    compensate : bool
+        With ``delay``: the controller is given ``f(x_k, u_{k-1})``, the state at which its
+        command will take effect (standard delay compensation), instead of ``x_k``.
+    theorem_beta : bool
+        Replace the setup's ``beta`` by ``1.01 beta_min`` (``beta_min = q / r`` of (21)), so
+        that the condition of Theorem 6 holds.
+    """
+
+    name: str
+    description: str
+    max_iterations: int | None = None
+    time_budget: float | None = None
+    wheel_error: float = 0.0
+    noise: float = 0.0
+    delay: int = 0
+    compensate: bool = False
+    theorem_beta: bool = False
+
+    @property
+    def exact_model(self) -> bool:
+        """Whether the robot follows the model exactly (then (25) is checked)."""
+        return self.wheel_error == 0.0 and self.noise == 0.0 and self.delay == 0
+
+    def settings(self) -> dict[str, Any]:
+        """Controller keywords of the case."""
+        s: dict[str, Any] = {}
+        if self.max_iterations is not None:
+            s["max_iterations"] = self.max_iterations
+        if self.time_budget is not None:
+            s["time_budget"] = self.time_budget
+        return s
+
+
+#: The nominal closed loop (20).
+NOMINAL = Case("nominal", "exact model, default controller settings")
+
+#: Noise levels (standard deviations) of the noise cases.
+NOISE_LEVELS: tuple[float, ...] = (1e-4, 1e-3, 1e-2, 3e-2)
+
+#: Faults and disturbances of the ``--faults`` section.
+FAULT_CASES: tuple[Case, ...] = (
+    Case(
+        "sqp_1_iteration", "SQP capped at 1 iteration (cold and warm)", max_iterations=1
+    ),
+    Case("time_budget_1us", "SQP wall-time budget of 1 µs per solve", time_budget=1e-6),
+    Case(
+        "sqp_1_iteration_theorem_beta",
+        "SQP capped at 1 iteration, beta = 1.01 q/r (Theorem 6 holds)",
+        max_iterations=1,
+        theorem_beta=True,
+    ),
+    Case(
+        "wheel_5pct",
+        "wheel speeds off by ±5 % (sign pattern ++, +-, -+, -- by start)",
+        wheel_error=0.05,
+    ),
+    Case("delay_1", "one-step actuation delay", delay=1),
+    Case(
+        "delay_1_compensated",
+        "one-step actuation delay, the controller given f(x_k, u_(k-1))",
+        delay=1,
+        compensate=True,
+    ),
+    *(
+        Case(
+            f"noise_{s:g}",
+            f"additive Gaussian state noise, sigma = {s:g} (m, m, rad)",
+            noise=s,
+        )
+        for s in NOISE_LEVELS
+    ),
+)
+
+_WHEEL_SIGNS = ((1.0, 1.0), (1.0, -1.0), (-1.0, 1.0), (-1.0, -1.0))
+
+
+def _stable_id(name: str) -> int:
+    """A process-independent integer for a name (Python's ``hash`` is salted)."""
+    return zlib.crc32(name.encode())
+
+
+# --- geometry (numpy, independent of the core) --------------------------------------------
+
+
+class _Geometry:
+    """Half-space data of a setup for the numpy checks."""
+
+    def __init__(self, setup: Setup) -> None:
+        v = np.array(setup.vertices, dtype=float)
+        e = np.roll(v, -1, axis=0) - v
+        n = np.column_stack([e[:, 1], -e[:, 0]])
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        if np.any(np.einsum("ij,ij->i", n, v.mean(axis=0) - v) > 0):
+            raise ValueError(f"setup {setup.name}: vertices must be counter-clockwise")
+        self.vertices = v
+        self.normals = n
+        self.offsets = np.einsum("ij,ij->i", n, v)
+        self.target = np.array(setup.target, dtype=float)
+        self.dt = setup.dt
+        self.u_limit = setup.wheel_diameter * setup.omega_max
+        self.b = setup.track_width
+        self.turn_limit = setup.eta * math.pi / setup.dt
+
+    def outside(self, p: np.ndarray) -> np.ndarray:
+        """Largest constraint value ``max_i a_i . p - b_i`` of points ``p`` (..., 2)."""
+        return np.max(p @ self.normals.T - self.offsets, axis=-1)
+
+    def project(self, p: np.ndarray) -> np.ndarray:
+        """Nearest point of C to ``p`` (shape (2,))."""
+        if self.outside(p) <= 0.0:
+            return p
+        a = self.vertices
+        e = np.roll(a, -1, axis=0) - a
+        t = np.clip(
+            np.einsum("ij,ij->i", p - a, e) / np.einsum("ij,ij->i", e, e), 0.0, 1.0
+        )
+        q = a + t[:, None] * e
+        return q[np.argmin(np.linalg.norm(q - p, axis=1))]
+
+    def error(self, x: np.ndarray) -> np.ndarray:
+        """``||x - x*||_2`` with the heading difference wrapped to (-pi, pi]; x (..., 3)."""
+        d = np.asarray(x, dtype=float) - self.target
+        h = np.remainder(d[..., 2] + math.pi, 2.0 * math.pi) - math.pi
+        return np.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2 + h**2)
+
+    def arcs(self, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+        """Points ``xi(t, x_k, u_k)`` of (6) at ``DENSE_SAMPLES + 1`` times; shape (K, S, 3)."""
+        t = np.linspace(0.0, self.dt, DENSE_SAMPLES + 1)[None, :]
+        half = 0.5 * t * us[:, 1:2]
+        rho = t * us[:, 0:1] * np.sinc(half / math.pi)  # np.sinc(a/pi) = sin(a)/a
+        ang = xs[:, 2:3] + half
+        return np.stack(
+            [
+                xs[:, 0:1] + rho * np.cos(ang),
+                xs[:, 1:2] + rho * np.sin(ang),
+                xs[:, 2:3] + t * us[:, 1:2],
+            ],
+            axis=-1,
+        )
+
+    def dense_violation(self, xs: np.ndarray, us: np.ndarray) -> np.ndarray:
+        """Per step, the largest violation of C, E (along the arc), U and D; shape (K,)."""
+        if len(us) == 0:
+            return np.zeros(0)
+        p = self.arcs(xs, us)
+        c = self.outside(p[..., :2]).max(axis=1)
+        e = (np.abs(p[..., 2] - self.target[2]) - math.pi).max(axis=1)
+        uu = 2.0 * np.abs(us[:, 0]) + self.b * np.abs(us[:, 1]) - self.u_limit
+        dd = np.abs(us[:, 1]) - self.turn_limit
+        return np.maximum.reduce([np.zeros(len(us)), c, e, uu, dd])
+
+    def loads(self, us: np.ndarray) -> tuple[float, float]:
+        """Largest load of U (``(2|u1| + b|u2|) / (d omega_max)``) and of D (``|u2| dt/(eta pi)``)."""
+        if len(us) == 0:
+            return 0.0, 0.0
+        u_load = (2.0 * np.abs(us[:, 0]) + self.b * np.abs(us[:, 1])) / self.u_limit
+        d_load = np.abs(us[:, 1]) / self.turn_limit
+        return float(np.max(u_load)), float(np.max(d_load))
+
+
+def sample_starts(setup: Setup, count: int, seed: int = 0) -> np.ndarray:
+    """Random starts in X∩E: positions uniform in C, headings uniform in [x3* - pi, x3* + pi].
+
+    Rejection sampling in the bounding box of C, in fixed batches, so the first ``k`` of
+    ``count`` starts do not depend on ``count``.
+
+    Parameters
+    ----------
+    setup : Setup
+        The setup.
+    count : int
+        Number of starts.
+    seed : int
+        Campaign seed (combined with the setup's name).
+
+    Returns
+    -------
+    ndarray of shape (count, 3)
+    """
+    geom = _Geometry(setup)
+    rng = np.random.default_rng(
+        np.random.SeedSequence([int(seed), _stable_id(setup.name)])
+    )
+    lo, hi = geom.vertices.min(axis=0), geom.vertices.max(axis=0)
+    out: list[np.ndarray] = []
+    have = 0
+    while have < count:
+        p = rng.uniform(lo, hi, size=(256, 2))
+        h = geom.target[2] + rng.uniform(-math.pi, math.pi, size=256)
+        keep = geom.outside(p) < 0.0
+        out.append(np.column_stack([p[keep], h[keep]]))
+        have += int(keep.sum())
+    return np.concatenate(out)[:count] if out else np.zeros((0, 3))
+
+
+# --- one closed loop ----------------------------------------------------------------------
+
+
+def _count(d: dict[str, int], key: str) -> None:
+    d[key] = d.get(key, 0) + 1
+
+
+def closed_loop(
+    ctrl: Any,
+    setup: Setup,
+    x0: Sequence[float],
+    steps: int,
+    case: Case = NOMINAL,
+    rng: np.random.Generator | None = None,
+    index: int = 0,
+) -> dict[str, Any]:
+    """Run one closed loop with ``ctrl.step`` and measure it.
+
+    With the nominal case this is ``tmpc.simulate(ctrl, x0, steps)`` (the same states, inputs
+    and values), with SQP statuses, (25) and the dense check added.
+
+    Parameters
+    ----------
+    ctrl : tmpc.Controller
+        A controller of ``setup`` (reset first).
+    setup : Setup
+        Its setup (for the numpy checks).
+    x0 : sequence of 3 floats
+        Initial state in X∩E.
+    steps : int
+        Closed-loop steps K.
+    case : Case
+        Fault or disturbance (the controller settings of ``case`` must already be in ``ctrl``).
+    rng : numpy.random.Generator, optional
+        Noise source (needed if ``case.noise > 0``).
+    index : int
+        Start index (selects the wheel-error sign pattern).
+
+    Returns
+    -------
+    dict
+        The run's record (see :func:`summarize` for the keys); ``times`` holds the step times
+        [s] and is dropped from the written per-run records.
+    """
+    import tmpc
+
+    geom = _Geometry(setup)
+    robot = ctrl.robot
+    dt = ctrl.dt
+    ctrl.reset()
+    x = np.array(x0, dtype=float)
+    states = [x.copy()]
+    xs_ctrl: list[np.ndarray] = []  # measured states in the controller's heading frame
+    cmds: list[np.ndarray] = []
+    values: list[float] = []
+    stage: list[float] = []
+    paths: dict[str, int] = {}
+    statuses: dict[str, int] = {}
+    times: list[float] = []
+    errors: list[str] = []
+    nonfinite = 0
+    clipped = 0
+    max_clip = 0.0
+    plant_out = -math.inf
+    u_prev = np.zeros(2)
+    scale = None
+    if case.wheel_error:
+        s = _WHEEL_SIGNS[index % 4]
+        scale = np.array([1.0 + s[0] * case.wheel_error, 1.0 + s[1] * case.wheel_error])
+    for k in range(steps + 1):
+        meas = x.copy()
+        if case.noise:
+            assert rng is not None, "a noise case needs rng"
+            meas = meas + rng.normal(0.0, case.noise, size=3)
+        if case.delay and case.compensate:
+            # delay compensation: solve from the state the robot will be in when u acts
+            meas = np.asarray(tmpc.discretize(meas, u_prev, dt), dtype=float)
+        out = float(geom.outside(meas[:2]))
+        if out > 0.0:
+            # outside X: the estimator clips the measurement onto C (see the module docstring)
+            q = geom.project(meas[:2])
+            max_clip = max(max_clip, float(np.linalg.norm(q - meas[:2])))
+            meas = np.array([q[0], q[1], meas[2]])
+            clipped += 1
+        try:
+            u = np.asarray(ctrl.step(meas), dtype=float)
+        except (tmpc.TmpcError, tmpc.SolverError) as exc:
+            errors.append(f"k={k}, x={meas.tolist()}: {type(exc).__name__}: {exc}")
+            break
+        info = ctrl.last_step
+        values.append(float(info.value))
+        if not np.all(np.isfinite(u)):
+            nonfinite += 1
+            break
+        if k == steps:
+            break  # only V_N(x_K) is needed from the last call (as in tmpc.simulate)
+        times.append(float(info.solve_time))
+        _count(paths, info.path)
+        _count(statuses, f"{info.path}:{info.status}")
+        xc = np.array([meas[0], meas[1], meas[2] - info.heading_shift])
+        xs_ctrl.append(xc)
+        cmds.append(u)
+        stage.append(float(ctrl.stage_cost(xc, u)))
+        applied = u_prev if case.delay else u
+        u_prev = u
+        if scale is not None:
+            applied = robot.input_from_wheel_speeds(robot.wheel_speeds(applied) * scale)
+        xn = tmpc.discretize(x, applied, dt)
+        if not case.exact_model:
+            arc = geom.arcs(x[None, :], np.asarray(applied)[None, :])[0]
+            plant_out = max(plant_out, float(geom.outside(arc[:, :2]).max()))
+        x = np.asarray(xn, dtype=float)
+        states.append(x.copy())
+    xs_arr = np.array(xs_ctrl).reshape(-1, 3)
+    us = np.array(cmds).reshape(-1, 2)
+    viol = geom.dense_violation(xs_arr, us)
+    err = geom.error(np.array(states))
+    from tmpc.paper import settle_step
+
+    complete = not errors and nonfinite == 0 and len(values) == steps + 1
+    settle = settle_step(err, CONVERGENCE_TOL) if complete else None
+    u_load, d_load = geom.loads(us)
+    rec: dict[str, Any] = {
+        "setup": setup.name,
+        "horizon": int(ctrl.horizon),
+        "case": case.name,
+        "index": int(index),
+        "x0": [float(v) for v in x0],
+        "completed": complete,
+        "converged": bool(complete and err[-1] <= CONVERGENCE_TOL),
+        "steps": settle,
+        "final_error": float(err[-1]),
+        "neighbourhood": float(err[-min(TAIL_STEPS, len(err)) :].max()),
+        "max_violation": float(viol.max()) if len(viol) else 0.0,
+        "violating_steps": int(np.sum(viol > VIOLATION_TOL)),
+        "max_input_load": u_load,
+        "max_turn_load": d_load,
+        "nonfinite_inputs": nonfinite,
+        "fallbacks": paths.get("fallback", 0),
+        "paths": paths,
+        "statuses": statuses,
+        "errors": errors,
+        "clipped_steps": clipped,
+        "max_clip": max_clip,
+        "plant_max_outside": None if case.exact_model else max(0.0, plant_out),
+        "times": times,
+    }
+    if case.exact_model and complete:
+        v = np.array(values)
+        margin = v[:-1] - np.array(stage) - v[1:]
+        rel = margin / np.maximum(1.0, v[:-1])
+        rec["decrease_failures"] = int(
+            np.sum(~(margin >= -DECREASE_REL_TOL * np.maximum(1.0, v[:-1])))
+        )
+        rec["min_rel_margin"] = float(rel.min()) if len(rel) else 0.0
+        rec["value0"] = float(v[0])
+    else:
+        rec["decrease_failures"] = None
+        rec["min_rel_margin"] = None
+        rec["value0"] = float(values[0]) if values else None
+    return rec
+
+
+# --- work items ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class WorkItem:
+    """A few closed loops of one (setup, horizon, case): a pure function of its fields."""
+
+    setup: str
+    horizon: int
+    case: Case
+    indices: tuple[int, ...]
+    starts: tuple[tuple[float, float, float], ...]
+    steps: int
+    seed: int
+
+    @property
+    def runs(self) -> int:
+        """Number of closed loops."""
+        return len(self.indices)
+
+
+#: Controllers of this thread (Dask threads share the process).
+_local = threading.local()
+
+
+def _controller(setup: Setup, horizon: int, case: Case) -> Any:
+    cache: dict[tuple[Any, ...], Any] = getattr(_local, "ctrls", None) or {}
+    _local.ctrls = cache
+    key = (setup, horizon, case.max_iterations, case.time_budget, case.theorem_beta)
+    if key not in cache:
+        s = setup
+        if case.theorem_beta:
+            s = replace(
+                setup, beta=1.01 * setup.controller(horizon).constants()["beta_min"]
+            )
+        cache[key] = s.controller(horizon, **case.settings())
+    return cache[key]
+
+
+def run_item(item: WorkItem) -> list[dict[str, Any]]:
+    """Run the closed loops of a work item (in any process or thread).
+
+    Noise is drawn from a generator seeded by (seed, setup, N, case, start index), so a run's
+    result does not depend on the item it is in.
+    """
+    setup = SETUPS[item.setup]
+    ctrl = _controller(setup, item.horizon, item.case)
+    out = []
+    for i, x0 in zip(item.indices, item.starts):
+        rng = np.random.default_rng(
+            np.random.SeedSequence(
+                [
+                    item.seed,
+                    _stable_id(item.setup),
+                    item.horizon,
+                    _stable_id(item.case.name),
+                    i,
+                ]
+            )
+        )
+        out.append(closed_loop(ctrl, setup, x0, item.steps, item.case, rng, i))
+    return out
+
+
+def _triple(v: Sequence[float]) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def work_items(
+    setups: Sequence[str],
+    horizons: Sequence[int],
+    starts: int,
+    seed: int,
+    steps: int,
+    cases: Sequence[Case] = (NOMINAL,),
+    chunk: int = CHUNK,
+) -> list[WorkItem]:
+    """All work items of a campaign (deterministic order)."""
+    items = []
+    for name in setups:
+        x0s = sample_starts(SETUPS[name], starts, seed)
+        for n in horizons:
+            for case in cases:
+                for a in range(0, starts, chunk):
+                    idx = tuple(range(a, min(a + chunk, starts)))
+                    items.append(
+                        WorkItem(
+                            name,
+                            int(n),
+                            case,
+                            idx,
+                            tuple(_triple(x0s[i]) for i in idx),
+                            int(steps),
+                            int(seed),
+                        )
+                    )
+    return items
+
+
+def _progress(label: str, enabled: bool) -> Callable[[int, int, int, int], None]:
+    t0 = time.perf_counter()
+    last = [-math.inf]
+
+    def report(done: int, total: int, runs: int, total_runs: int) -> None:
+        now = time.perf_counter()
+        if not enabled or (now - last[0] < 2.0 and done < total):
+            return
+        last[0] = now
+        el = now - t0
+        eta = el / runs * (total_runs - runs) if runs else math.nan
+        print(
+            f"{label}: {done}/{total} items, {runs}/{total_runs} runs, "
+            f"{el:6.0f} s elapsed, ~{eta:.0f} s left",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    return report
+
+
+def _execute(
+    items: Sequence[WorkItem],
+    workers: int | None,
+    client: Any,
+    progress: bool,
+    label: str,
+) -> list[dict[str, Any]]:
+    """Run the items locally or with Dask; return all records (in item order)."""
+    total_runs = sum(it.runs for it in items)
+    report = _progress(label, progress)
+    results: list[list[dict[str, Any]]]
+    done = runs = 0
+    if client is not None:
+        from distributed import as_completed
+
+        futures = client.map(run_item, list(items), pure=False)
+        for fut in as_completed(futures):
+            done += 1
+            runs += len(fut.result())
+            report(done, len(items), runs, total_runs)
+        results = client.gather(futures)
+    elif workers == 1:
+        results = []
+        for it in items:
+            results.append(run_item(it))
+            done += 1
+            runs += it.runs
+            report(done, len(items), runs, total_runs)
+    else:
+        n = workers or os.cpu_count() or 1
+        ctx = multiprocessing.get_context("spawn")
+        with cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
+            futs = {pool.submit(run_item, it): k for k, it in enumerate(items)}
+            slots: list[list[dict[str, Any]] | None] = [None] * len(items)
+            for f in cf.as_completed(futs):
+                slots[futs[f]] = f.result()
+                done += 1
+                runs += items[futs[f]].runs
+                report(done, len(items), runs, total_runs)
+        results = [s for s in slots if s is not None]
+    return [r for rs in results for r in rs]
+
+
+def _sort_key(
+    names: Sequence[str], cases: Sequence[str]
+) -> Callable[[dict[str, Any]], tuple]:
+    return lambda r: (
+        names.index(r["setup"]),
+        r["horizon"],
+        cases.index(r["case"]),
+        r["index"],
+    )
+
+
+# --- aggregation ---------------------------------------------------------------------------
+
+
+def _pct(t: np.ndarray, q: float) -> float | None:
+    return float(np.percentile(t, q) * 1e6) if t.size else None
+
+
+def summarize(records: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Aggregate run records per (setup, horizon, case); order-independent.
+
+    Keys of each row: ``setup``, ``horizon``, ``case``, ``runs``, ``converged``,
+    ``converged_fraction``, ``steps_median``, ``steps_max`` (over converged runs),
+    ``final_error_max``, ``max_violation``, ``violating_runs``, ``decrease_failures`` (steps),
+    ``decrease_failure_runs``, ``min_rel_margin``, ``fallbacks``, ``steps_total``, ``paths``,
+    ``statuses`` (``"path:status"`` counts), ``max_input_load``, ``max_turn_load``,
+    ``nonfinite_inputs``, ``errors``, ``clipped_steps``, ``max_clip``, ``plant_max_outside``,
+    ``neighbourhood`` (median, p90, max), ``step_time_us`` (``cold`` p50/max, ``warm``
+    p50/p90/p99/max), ``unconverged`` (start indices).
+    """
+    groups: dict[tuple[str, int, str], list[Mapping[str, Any]]] = {}
+    for r in records:
+        groups.setdefault((r["setup"], r["horizon"], r["case"]), []).append(r)
+    rows = []
+    for (setup, n, case), rs in groups.items():
+        rs = sorted(rs, key=lambda r: r["index"])
+        conv = [r for r in rs if r["converged"]]
+        steps = np.array([r["steps"] for r in conv], dtype=float)
+        cold = np.array([r["times"][0] for r in rs if r.get("times")], dtype=float)
+        warm = np.concatenate(
+            [np.asarray(r["times"][1:], dtype=float) for r in rs if r.get("times")]
+            or [np.zeros(0)]
+        )
+        paths: dict[str, int] = {}
+        statuses: dict[str, int] = {}
+        for r in rs:
+            for k, v in r["paths"].items():
+                paths[k] = paths.get(k, 0) + v
+            for k, v in r["statuses"].items():
+                statuses[k] = statuses.get(k, 0) + v
+        dec = [r["decrease_failures"] for r in rs if r["decrease_failures"] is not None]
+        margins = [r["min_rel_margin"] for r in rs if r["min_rel_margin"] is not None]
+        nb = np.array([r["neighbourhood"] for r in rs], dtype=float)
+        plant = [
+            r["plant_max_outside"] for r in rs if r["plant_max_outside"] is not None
+        ]
+        rows.append(
+            {
+                "setup": setup,
+                "horizon": n,
+                "case": case,
+                "runs": len(rs),
+                "converged": len(conv),
+                "converged_fraction": len(conv) / len(rs),
+                "steps_median": float(np.median(steps)) if steps.size else None,
+                "steps_max": int(steps.max()) if steps.size else None,
+                "final_error_max": max(r["final_error"] for r in rs),
+                "max_violation": max(r["max_violation"] for r in rs),
+                "violating_runs": sum(1 for r in rs if r["violating_steps"] > 0),
+                "decrease_failures": sum(dec) if dec else None,
+                "decrease_failure_runs": sum(1 for d in dec if d > 0) if dec else None,
+                "min_rel_margin": min(margins) if margins else None,
+                "fallbacks": sum(r["fallbacks"] for r in rs),
+                "steps_total": sum(sum(r["paths"].values()) for r in rs),
+                "paths": dict(sorted(paths.items())),
+                "statuses": dict(sorted(statuses.items())),
+                "max_input_load": max(r["max_input_load"] for r in rs),
+                "max_turn_load": max(r["max_turn_load"] for r in rs),
+                "nonfinite_inputs": sum(r["nonfinite_inputs"] for r in rs),
+                "errors": sum(len(r["errors"]) for r in rs),
+                "error_messages": [e for r in rs for e in r["errors"]][:10],
+                "clipped_steps": sum(r["clipped_steps"] for r in rs),
+                "max_clip": max(r["max_clip"] for r in rs),
+                "plant_max_outside": max(plant) if plant else None,
+                "neighbourhood": {
+                    "median": float(np.median(nb)),
+                    "p90": float(np.percentile(nb, 90)),
+                    "max": float(nb.max()),
+                },
+                "step_time_us": {
+                    "cold": {"p50": _pct(cold, 50), "max": _pct(cold, 100)},
+                    "warm": {
+                        "p50": _pct(warm, 50),
+                        "p90": _pct(warm, 90),
+                        "p99": _pct(warm, 99),
+                        "max": _pct(warm, 100),
+                    },
+                },
+                "unconverged": [r["index"] for r in rs if not r["converged"]],
+            }
+        )
+    return rows
+
+
+def deterministic(obj: Any) -> Any:
+    """``obj`` (a report, rows or records) without its wall-time fields.
+
+    Everything else is a pure function of the work items, identical between local and Dask runs
+    (except the ``time_budget`` fault case, whose path depends on the clock).
+    """
+    drop = {"times", "step_time_us", "elapsed_s", "engine", "workers"}
+    if isinstance(obj, Mapping):
+        return {k: deterministic(v) for k, v in obj.items() if k not in drop}
+    if isinstance(obj, (list, tuple)):
+        return [deterministic(v) for v in obj]
+    return obj
+
+
+def _setup_info(name: str) -> dict[str, Any]:
+    import tmpc
+
+    s = SETUPS[name]
+    d = s.as_dict()
+    k = tmpc.constants(
+        s.robot(), s.workspace(), np.array(s.target), np.array(s.Q), np.array(s.R)
+    )
+    d["constants"] = {key: float(v) for key, v in k.items()}  # type: ignore[arg-type]
+    d["beta_satisfies_theorem"] = bool(s.beta >= k["beta_min"])
+    return d
+
+
+def _client(client: Any, scheduler: str | None) -> tuple[Any, bool]:
+    if client is not None or scheduler is None:
+        return client, False
+    from distributed import Client
+
+    return Client(scheduler), True
+
+
+def _check_args(
+    setups: Sequence[str], horizons: Sequence[int], starts: int, steps: int
+) -> None:
+    unknown = [s for s in setups if s not in SETUPS]
+    if unknown:
+        raise ValueError(f"unknown setup(s) {unknown}; known: {sorted(SETUPS)}")
+    if not setups:
+        raise ValueError("need at least one setup")
+    if not horizons or any(int(n) < 1 for n in horizons):
+        raise ValueError(f"horizons must be >= 1, got {list(horizons)}")
+    if starts < 1:
+        raise ValueError(f"starts must be >= 1, got {starts}")
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+
+
+def run_campaign(
+    setups: Sequence[str] = tuple(SETUPS),
+    horizons: Sequence[int] = (1, 3, 5),
+    starts: int = 1000,
+    seed: int = 0,
+    steps: int = 80,
+    workers: int | None = None,
+    client: Any = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    chunk: int = CHUNK,
+    cases: Sequence[Case] = (NOMINAL,),
+) -> dict[str, Any]:
+    """Run a randomized closed-loop campaign.
+
+    Parameters
+    ----------
+    setups : sequence of str
+        Keys of :data:`SETUPS`.
+    horizons : sequence of int
+        Prediction horizons ``N``.
+    starts : int
+        Random starts per setup (the same for every ``N``).
+    seed : int
+        Seed of the starts (and of the noise).
+    steps : int
+        Closed-loop steps per run.
+    workers : int, optional
+        Local processes (default: all cores; 1 runs in this process).
+    client : distributed.Client, optional
+        Run the work items on this Dask client instead.
+    scheduler : str, optional
+        Address of a Dask scheduler (a client is opened and closed here).
+    progress : bool
+        Progress lines on stderr.
+    chunk : int
+        Starts per work item.
+    cases : sequence of Case
+        Cases to run (default: the nominal loop).
+
+    Returns
+    -------
+    dict
+        ``config``, ``setups`` (parameters and constants (21)), ``results`` (rows of
+        :func:`summarize`), ``runs`` (per-run records without step times), ``elapsed_s``,
+        ``engine``.
+    """
+    setups, horizons = list(setups), [int(n) for n in horizons]
+    _check_args(setups, horizons, starts, steps)
+    t0 = time.perf_counter()
+    items = work_items(setups, horizons, starts, seed, steps, cases, chunk)
+    cl, owned = _client(client, scheduler)
+    try:
+        records = _execute(
+            items,
+            workers,
+            cl,
+            progress,
+            "campaign" if cases == (NOMINAL,) else "faults",
+        )
+        records.sort(key=_sort_key(setups, [c.name for c in cases]))
+        recheck = _recheck_decrease(records, cases, steps, seed, workers, cl, progress)
+    finally:
+        if owned:
+            cl.close()
+    rows = summarize(records)
+    rows.sort(
+        key=lambda r: (
+            setups.index(r["setup"]),
+            r["horizon"],
+            [c.name for c in cases].index(r["case"]),
+        )
+    )
+    return {
+        "config": {
+            "setups": setups,
+            "horizons": horizons,
+            "starts": int(starts),
+            "seed": int(seed),
+            "steps": int(steps),
+            "chunk": int(chunk),
+            "cases": [asdict(c) for c in cases],
+            "convergence_tol": CONVERGENCE_TOL,
+            "decrease_rel_tol": DECREASE_REL_TOL,
+            "violation_tol": VIOLATION_TOL,
+            "dense_samples_per_step": DENSE_SAMPLES + 1,
+            "tail_steps": TAIL_STEPS,
+        },
+        "engine": "dask" if cl is not None else "local",
+        "workers": None if cl is not None else (workers or os.cpu_count()),
+        "setups": {name: _setup_info(name) for name in setups},
+        "results": rows,
+        "runs": [{k: v for k, v in r.items() if k != "times"} for r in records],
+        "decrease_recheck": recheck,
+        "elapsed_s": time.perf_counter() - t0,
+    }
+
+
+def _recheck_decrease(
+    records: Sequence[Mapping[str, Any]],
+    cases: Sequence[Case],
+    steps: int,
+    seed: int,
+    workers: int | None,
+    client: Any,
+    progress: bool,
+) -> list[dict[str, Any]]:
+    """Re-run every exact-model run where (25) failed with ``beta = 1.01 q/r`` (Theorem 6).
+
+    The certified fallback guarantees (25) only when ``beta >= beta_min = q/r`` (or when the
+    shifted sequence needs no split of ``u_N``); the setups use the paper's smaller betas.
+    """
+    by_name = {c.name: c for c in cases}
+    failing = [
+        r
+        for r in records
+        if r["decrease_failures"] and not by_name[r["case"]].theorem_beta
+    ]
+    if not failing:
+        return []
+    items = []
+    for r in failing:
+        c = by_name[r["case"]]
+        case = replace(c, name=f"{c.name}+theorem_beta", theorem_beta=True)
+        items.append(
+            WorkItem(
+                r["setup"], r["horizon"], case, (r["index"],), (_triple(r["x0"]),),
+                steps, seed,
+            )
+        )  # fmt: skip
+    again = _execute(items, workers, client, progress, "recheck (25)")
+    out = []
+    for r, a in zip(failing, again):
+        out.append(
+            {
+                "setup": r["setup"],
+                "horizon": r["horizon"],
+                "case": r["case"],
+                "index": r["index"],
+                "x0": r["x0"],
+                "failures": r["decrease_failures"],
+                "min_rel_margin": r["min_rel_margin"],
+                "theorem_beta_failures": a["decrease_failures"],
+                "theorem_beta_min_rel_margin": a["min_rel_margin"],
+                "theorem_beta_converged": a["converged"],
+            }
+        )
+    return out
+
+
+def run_faults(
+    setups: Sequence[str] = tuple(SETUPS),
+    horizons: Sequence[int] = (1, 3, 5),
+    starts: int = 20,
+    seed: int = 0,
+    steps: int = 80,
+    workers: int | None = None,
+    client: Any = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    cases: Sequence[Case] = FAULT_CASES,
+    chunk: int = 5,
+) -> dict[str, Any]:
+    """Run the fault and disturbance cases (:data:`FAULT_CASES`) on the first ``starts`` starts.
+
+    Same parameters and result as :func:`run_campaign`; the result also has
+    ``noise_neighbourhood``: per noise level (and per setup and N) the neighbourhood of x*
+    reached (median, p90, max of the largest error over the last :data:`TAIL_STEPS` steps).
+    """
+    rep = run_campaign(
+        setups,
+        horizons,
+        starts,
+        seed,
+        steps,
+        workers,
+        client,
+        scheduler,
+        progress,
+        chunk,
+        tuple(cases),
+    )
+    noise = {c.name: c.noise for c in cases if c.noise}
+    table = []
+    for row in rep["results"]:
+        if row["case"] in noise:
+            table.append(
+                {
+                    "noise": noise[row["case"]],
+                    "setup": row["setup"],
+                    "horizon": row["horizon"],
+                    **row["neighbourhood"],
+                }
+            )
+    table.sort(key=lambda r: (r["noise"], list(setups).index(r["setup"]), r["horizon"]))
+    rep["noise_neighbourhood"] = table
+    return rep
+
+
+# --- report --------------------------------------------------------------------------------
+
+
+def _fmt(v: Any, spec: str = ".2e") -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return format(v, spec)
+    return str(v)
+
+
+def _status_str(statuses: Mapping[str, int]) -> str:
+    return ", ".join(f"{k} {v}" for k, v in statuses.items())
+
+
+POLICY = (
+    "**Outside X.** `Controller.step` raises `TmpcError` naming `x` for a position outside C "
+    "(by more than 1e-9 m); headings outside E are shifted by 2 pi j (Remark 3). In the "
+    "disturbance runs the campaign acts as the state estimator: a measurement outside C is "
+    "projected onto C (nearest point, heading kept) before the controller sees it, and counted "
+    "(`clipped` steps, largest projection distance `max clip`). The simulated robot is not "
+    "clipped; `plant out` is how far its true continuous-time path left C. `errors` counts "
+    "exceptions raised for measured states in X∩E (expected: none)."
+)
+
+
+def format_markdown(
+    report: Mapping[str, Any], faults: Mapping[str, Any] | None = None
+) -> str:
+    """The campaign report as Markdown (tables of :func:`summarize` rows)."""
+    c = report["config"]
+    lines = [
+        "# tmpc closed-loop campaign",
+        "",
+        (
+            f"{c['starts']} random starts in X∩E per setup (seed {c['seed']}), horizons "
+            f"{', '.join(map(str, c['horizons']))}, {c['steps']} steps per run; engine "
+            f"{report['engine']}, {report['elapsed_s']:.0f} s. Converged: ||x_K - x*|| <= "
+            f"{c['convergence_tol']:g}. Violation: dense continuous-time check of C, E, U, D at "
+            f"{c['dense_samples_per_step']} points per step, counted above {c['violation_tol']:g}. "
+            f"(25) fails where the margin is < -{c['decrease_rel_tol']:g} max(1, V_N). Step times "
+            "in µs (cold = first step, multistart)."
+        ),
+        "",
+        "## Setups",
+        "",
+    ]
+    for name, s in report["setups"].items():
+        k = s["constants"]
+        lines.append(
+            f"- **{name}**: {s['description']}. beta_min = q/r = {k['beta_min']:.1f} "
+            f"(theorem's condition {'holds' if s['beta_satisfies_theorem'] else 'does not hold'})."
+        )
+    lines += ["", "## Results", ""]
+    lines += _table(report["results"], nominal=True)
+    lines += _recheck_lines(report.get("decrease_recheck", []))
+    if faults is not None:
+        fc = faults["config"]
+        lines += [
+            "",
+            "## Faults and disturbances",
+            "",
+            (
+                f"First {fc['starts']} starts of each setup, horizons "
+                f"{', '.join(map(str, fc['horizons']))}, {fc['steps']} steps. Neighbourhood: the "
+                f"largest ||x_k - x*|| over the last {fc['tail_steps']} steps (median / max over "
+                "the starts). Loads: largest (2|u1| + b|u2|)/(d omega_max) and |u2|/(eta pi/dt) "
+                "of the commanded inputs (<= 1 means in U and D)."
+            ),
+            "",
+        ]
+        for case in fc["cases"]:
+            lines.append(f"- `{case['name']}`: {case['description']}")
+        lines += [""]
+        lines += _table(faults["results"], nominal=False)
+        lines += _recheck_lines(faults.get("decrease_recheck", []))
+        lines += ["", "### Neighbourhood of x* reached vs noise level", ""]
+        lines += _noise_table(faults["noise_neighbourhood"])
+        lines += ["", POLICY]
+    return "\n".join(lines) + "\n"
+
+
+def _table(rows: Sequence[Mapping[str, Any]], nominal: bool) -> list[str]:
+    if nominal:
+        head = [
+            "setup",
+            "N",
+            "runs",
+            "converged",
+            "steps med",
+            "steps max",
+            "max viol",
+            "viol runs",
+            "(25) fails",
+            "min rel margin",
+            "fallbacks",
+            "statuses",
+            "cold p50",
+            "cold max",
+            "warm p50",
+            "warm p90",
+            "warm p99",
+            "warm max",
+        ]
+    else:
+        head = [
+            "case",
+            "setup",
+            "N",
+            "runs",
+            "converged",
+            "steps med",
+            "steps max",
+            "neighbourhood med",
+            "neighbourhood max",
+            "U load",
+            "D load",
+            "errors",
+            "(25) fails",
+            "fallbacks",
+            "clipped",
+            "max clip",
+            "plant out",
+            "statuses",
+            "warm p50",
+            "warm max",
+        ]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        t = r["step_time_us"]
+        conv = f"{100 * r['converged_fraction']:.1f}%"
+        if nominal:
+            cells = [
+                r["setup"],
+                r["horizon"],
+                r["runs"],
+                conv,
+                _fmt(r["steps_median"], "g"),
+                _fmt(r["steps_max"]),
+                _fmt(r["max_violation"]),
+                r["violating_runs"],
+                _fmt(r["decrease_failures"]),
+                _fmt(r["min_rel_margin"]),
+                r["fallbacks"],
+                _status_str(r["statuses"]),
+                _fmt(t["cold"]["p50"], ".0f"),
+                _fmt(t["cold"]["max"], ".0f"),
+                _fmt(t["warm"]["p50"], ".0f"),
+                _fmt(t["warm"]["p90"], ".0f"),
+                _fmt(t["warm"]["p99"], ".0f"),
+                _fmt(t["warm"]["max"], ".0f"),
+            ]
+        else:
+            nb = r["neighbourhood"]
+            cells = [
+                r["case"],
+                r["setup"],
+                r["horizon"],
+                r["runs"],
+                conv,
+                _fmt(r["steps_median"], "g"),
+                _fmt(r["steps_max"]),
+                _fmt(nb["median"]),
+                _fmt(nb["max"]),
+                _fmt(r["max_input_load"], ".6f"),
+                _fmt(r["max_turn_load"], ".6f"),
+                r["errors"],
+                _fmt(r["decrease_failures"]),
+                r["fallbacks"],
+                r["clipped_steps"],
+                _fmt(r["max_clip"]),
+                _fmt(r["plant_max_outside"]),
+                _status_str(r["statuses"]),
+                _fmt(t["warm"]["p50"], ".0f"),
+                _fmt(t["warm"]["max"], ".0f"),
+            ]
+        out.append("| " + " | ".join(str(c) for c in cells) + " |")
+    return out
+
+
+def _recheck_lines(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    if not rows:
+        return []
+    held = sum(1 for r in rows if r["theorem_beta_failures"] == 0)
+    out = [
+        "",
+        (
+            f"(25) failed in {len(rows)} run(s). The setups use beta below beta_min = q/r, "
+            "where Theorem 6 does not cover the shifted sequence with the split of u_N. "
+            f"Re-run with beta = 1.01 q/r, (25) held at every step in {held} of them:"
+        ),
+        "",
+        (
+            "| case | setup | N | start | x0 | (25) fails | min rel margin "
+            "| fails, beta = 1.01 q/r | min rel margin | converged |"
+        ),
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        x0 = ", ".join(f"{v:.3f}" for v in r["x0"])
+        out.append(
+            f"| {r['case']} | {r['setup']} | {r['horizon']} | {r['index']} | ({x0}) | "
+            f"{r['failures']} | {r['min_rel_margin']:.2e} | {r['theorem_beta_failures']} | "
+            f"{_fmt(r['theorem_beta_min_rel_margin'])} | {r['theorem_beta_converged']} |"
+        )
+    return out
+
+
+def _noise_table(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    out = [
+        "| noise sigma | setup | N | median | p90 | max |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        out.append(
+            f"| {r['noise']:g} | {r['setup']} | {r['horizon']} | {r['median']:.2e} | "
+            f"{r['p90']:.2e} | {r['max']:.2e} |"
+        )
+    return out
+
+
+def plot_starts(report: Mapping[str, Any], path: str | Path) -> Path:
+    """Draw the starts coloured by steps-to-converge, one panel per (setup, N).
+
+    Each panel shows the workspace C, the target (star and heading), the starts (colour: the
+    step from which ``||x - x*|| <= 1e-3``; red crosses: not converged) and a tick in the
+    direction of each start's heading.
+    """
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Polygon
+
+    c = report["config"]
+    setups, horizons = c["setups"], c["horizons"]
+    runs = report["runs"]
+    steps_all = [r["steps"] for r in runs if r["steps"] is not None]
+    vmax = max(steps_all) if steps_all else 1
+    fig = Figure(figsize=(4.2 * len(horizons), 3.6 * len(setups)), layout="constrained")
+    axes = fig.subplots(len(setups), len(horizons), squeeze=False)
+    sc = None
+    for i, name in enumerate(setups):
+        s = report["setups"][name]
+        v = np.array(s["vertices"])
+        tgt = s["target"]
+        span = float(np.ptp(v, axis=0).max())
+        for j, n in enumerate(horizons):
+            ax = axes[i][j]
+            ax.add_patch(Polygon(v, closed=True, fill=False, lw=1.2, color="k"))
+            rs = [r for r in runs if r["setup"] == name and r["horizon"] == n]
+            x0 = np.array([r["x0"] for r in rs]).reshape(-1, 3)
+            ok = np.array([r["converged"] for r in rs], dtype=bool)
+            k = np.array(
+                [r["steps"] if r["steps"] is not None else -1 for r in rs], dtype=float
+            )
+            if ok.any():
+                sc = ax.scatter(
+                    x0[ok, 0],
+                    x0[ok, 1],
+                    c=k[ok],
+                    s=6,
+                    cmap="viridis",
+                    vmin=0,
+                    vmax=vmax,
+                    zorder=2,
+                )
+                if ok.sum() <= 300:
+                    L = 0.025 * span
+                    ax.quiver(
+                        x0[ok, 0],
+                        x0[ok, 1],
+                        L * np.cos(x0[ok, 2]),
+                        L * np.sin(x0[ok, 2]),
+                        angles="xy",
+                        scale_units="xy",
+                        scale=1,
+                        width=0.002,
+                        color="0.5",
+                    )
+            if (~ok).any():
+                ax.scatter(
+                    x0[~ok, 0],
+                    x0[~ok, 1],
+                    marker="x",
+                    color="red",
+                    s=20,
+                    zorder=3,
+                    label="not converged",
+                )
+                ax.legend(loc="lower left", fontsize=7)
+            ax.plot(
+                tgt[0], tgt[1], marker="*", ms=12, color="orange", mec="k", zorder=4
+            )
+            ax.arrow(
+                tgt[0],
+                tgt[1],
+                0.08 * span * math.cos(tgt[2]),
+                0.08 * span * math.sin(tgt[2]),
+                width=0.004 * span,
+                color="orange",
+                zorder=4,
+            )
+            ax.set_aspect("equal")
+            pad = 0.05 * span
+            ax.set_xlim(v[:, 0].min() - pad, v[:, 0].max() + pad)
+            ax.set_ylim(v[:, 1].min() - pad, v[:, 1].max() + pad)
+            conv = f"{100 * ok.mean():.1f}%" if len(ok) else "-"
+            ax.set_title(
+                f"{name}, N = {n}: {len(rs)} starts, {conv} converged", fontsize=9
+            )
+            ax.tick_params(labelsize=7)
+    if sc is not None:
+        cb = fig.colorbar(sc, ax=axes, shrink=0.6)
+        cb.set_label(f"steps until ||x - x*|| <= {c['convergence_tol']:g}")
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    return out
+
+
+def write_report(
+    report: Mapping[str, Any], out: str | Path, faults: Mapping[str, Any] | None = None
+) -> dict[str, Path]:
+    """Write ``campaign.json``, ``campaign.md`` and ``starts.png`` into ``out``.
+
+    ``campaign.json`` holds the campaign report (:func:`run_campaign`) and, under ``faults``,
+    the fault report (:func:`run_faults`) without its per-run records' step times.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    data = dict(report)
+    if faults is not None:
+        data["faults"] = dict(faults)
+    paths = {
+        "json": out / "campaign.json",
+        "markdown": out / "campaign.md",
+        "plot": out / "starts.png",
+    }
+    paths["json"].write_text(json.dumps(data, indent=1, allow_nan=True) + "\n")
+    paths["markdown"].write_text(format_markdown(report, faults))
+    plot_starts(report, paths["plot"])
+    return paths
+
+
+# --- command line --------------------------------------------------------------------------
+
+
+def _positive(s: str) -> int:
+    v = int(s)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Parser of ``python -m tmpc campaign``."""
+    p = argparse.ArgumentParser(
+        prog="python -m tmpc campaign",
+        description="Randomized closed-loop campaign (issue 6): random starts in X∩E for "
+        "several setups and horizons; writes DIR/campaign.json, DIR/campaign.md, "
+        "DIR/starts.png.",
+    )
+    p.add_argument(
+        "--out", type=Path, required=True, metavar="DIR", help="output directory"
+    )
+    p.add_argument(
+        "--starts",
+        type=_positive,
+        default=None,
+        help="random starts per setup (default 1000; --quick: 6)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument(
+        "--setups",
+        default=",".join(SETUPS),
+        help=f"comma-separated setups (default {','.join(SETUPS)})",
+    )
+    p.add_argument(
+        "--horizons",
+        type=_positive,
+        nargs="+",
+        default=[1, 3, 5],
+        metavar="N",
+        help="prediction horizons (default 1 3 5)",
+    )
+    p.add_argument(
+        "--steps", type=_positive, default=80, help="closed-loop steps (default 80)"
+    )
+    p.add_argument(
+        "--workers",
+        type=_positive,
+        default=None,
+        help="local worker processes (default: all cores)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on the Dask scheduler at ADDRESS (e.g. tcp://127.0.0.1:8786)",
+    )
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="a small campaign (6 starts per setup; faults on 2 starts)",
+    )
+    p.add_argument(
+        "--faults",
+        action="store_true",
+        help="also run the fault and disturbance cases (report section 'faults')",
+    )
+    p.add_argument(
+        "--fault-starts",
+        type=_positive,
+        default=None,
+        help="starts per setup of the fault cases (default 20; --quick: 2)",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="exit 1 unless every run converged with no violation and no (25) failure",
+    )
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``python -m tmpc campaign``; return the exit code.
+
+    0: the report was written (with ``--check``: and every run converged with no violation and
+    no (25) failure, else 1); 2: usage error.
+    """
+    parser = build_parser()
+    try:
+        ns = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    except SystemExit as exc:
+        return (
+            int(exc.code or 0) if isinstance(exc.code, int) or exc.code is None else 2
+        )
+    setups = [s.strip() for s in ns.setups.split(",") if s.strip()]
+    unknown = [s for s in setups if s not in SETUPS]
+    if unknown or not setups:
+        print(
+            f"campaign: unknown setup(s) {unknown}; known: {', '.join(SETUPS)}",
+            file=sys.stderr,
+        )
+        return 2
+    starts = ns.starts or (6 if ns.quick else 1000)
+    fstarts = min(ns.fault_starts or (2 if ns.quick else 20), starts)
+    common = {
+        "setups": setups,
+        "horizons": ns.horizons,
+        "seed": ns.seed,
+        "steps": ns.steps,
+        "workers": ns.workers,
+        "progress": not ns.quiet,
+    }
+    client, owned = _client(None, ns.scheduler)
+    try:
+        report = run_campaign(
+            starts=starts, client=client, chunk=2 if ns.quick else CHUNK, **common
+        )
+        faults = (
+            run_faults(starts=fstarts, client=client, **common) if ns.faults else None
+        )
+    finally:
+        if owned:
+            client.close()
+    paths = write_report(report, ns.out, faults)
+    print(format_markdown(report, faults))
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    ok = all(
+        r["converged_fraction"] == 1.0
+        and r["violating_runs"] == 0
+        and not r["decrease_failures"]
+        for r in report["results"]
+    )
+    return 0 if ok or not ns.check else 1

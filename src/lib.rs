@@ -6,7 +6,8 @@
 //! the four-step terminal maneuver of Lemma 2, the terminal cost via `l_phi` and `beta`, the
 //! optimal control problem (18) over `N + 4` steps with terminal equality, an SQP solver whose QP
 //! subproblems are solved by Clarabel, and the MPC feedback (19) with a certified fallback that
-//! keeps the value decrease (25) at every nominal step.
+//! keeps every applied input admissible (the value decrease (25) is guaranteed at nominal steps
+//! when `beta >= q/r`, Lemma 5, and is checked along every simulated loop otherwise).
 //!
 //! Variables of one step are ordered `(x1, x2, x3, u1, u2)`: position, heading, forward speed,
 //! turn rate.

@@ -439,22 +439,7 @@ impl Controller {
         let max_turn =
             speed * (uset.limit() / uset.track_width()).min(ocp.turn_rate_set().max_turn_rate());
         let max_speed = speed * 0.5 * uset.limit();
-        // segments (is_rotation, amount) from the maneuver's inputs, merged
-        let mut segs: Vec<(bool, f64)> = Vec::with_capacity(4);
-        for u in &m.inputs {
-            let (rot, amount) = if u[0] == 0.0 {
-                (true, u[1] * dt)
-            } else {
-                (false, u[0] * dt)
-            };
-            if amount == 0.0 {
-                continue;
-            }
-            match segs.last_mut() {
-                Some((r, a)) if *r == rot => *a += amount,
-                _ => segs.push((rot, amount)),
-            }
-        }
+        let mut segs = segments(m, dt);
         let mut inputs = Vec::with_capacity(ocp.steps());
         let mut xk = *x;
         let mut seg = 0;

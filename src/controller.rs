@@ -356,11 +356,7 @@ impl Controller {
                 break;
             }
             let mut g = guesses[p % structured].clone();
-            for u in g.iter_mut() {
-                u[0] += s1 * rng.normal();
-                // stay in D: g of (12) is defined for |dt u2 / 2| < pi / 2 only
-                u[1] = (u[1] + s2 * rng.normal()).clamp(-turn, turn);
-            }
+            rng.perturb(&mut g, s1, s2, turn);
             guesses.push(g);
         }
         Ok(guesses)
@@ -547,10 +543,7 @@ impl Controller {
                 SplitMix64::new(self.settings.multistart_seed.rotate_left(7) ^ state_seed(x));
             for _ in 0..self.settings.multistart_polish {
                 let mut g = base.clone();
-                for u in g.iter_mut() {
-                    u[0] += s1 * rng.normal();
-                    u[1] = (u[1] + s2 * rng.normal()).clamp(-turn, turn);
-                }
+                rng.perturb(&mut g, s1, s2, turn);
                 let rep = self.solver.solve(x, &g, None);
                 total_iterations += rep.iterations;
                 let e = self
@@ -799,6 +792,14 @@ impl SplitMix64 {
     fn normal(&mut self) -> f64 {
         let (a, b) = (self.uniform(), self.uniform());
         (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    }
+    /// Add Gaussian noise of size `s1` to every `u1` and `s2` to every `u2`, keeping `u2` in D
+    /// (`|u2| <= turn`; g of (12) is defined for `|dt u2 / 2| < pi / 2` only).
+    fn perturb(&mut self, inputs: &mut [Input], s1: f64, s2: f64, turn: f64) {
+        for u in inputs.iter_mut() {
+            u[0] += s1 * self.normal();
+            u[1] = (u[1] + s2 * self.normal()).clamp(-turn, turn);
+        }
     }
 }
 

@@ -22,7 +22,7 @@ use crate::maneuver::{guess_24, maneuvers, Maneuver};
 use crate::model::{Input, State};
 use crate::ocp::{Ocp, OcpSpec, SequenceEval};
 use crate::sets::SET_TOL;
-use crate::sqp::{SqpReport, SqpSettings, SqpSolver, SqpStatus};
+use crate::sqp::{SqpReport, SqpSettings, SqpSolver, SqpStatus, WarmMultipliers};
 use crate::theory::{constants, Constants};
 use std::f64::consts::PI;
 use std::time::{Duration, Instant};
@@ -55,6 +55,13 @@ pub struct ControllerSettings {
     /// SQP iteration cap of a warm step (the cold multistart uses `sqp.max_iterations`). A warm
     /// step that needs more is cut short: the certified candidate covers it.
     pub warm_max_iterations: usize,
+    /// Predicted warm start: a nominal step starts the SQP from the shifted candidate plus the
+    /// correction the previous step's SQP made to its own candidate (inputs, states and
+    /// multipliers), instead of from the candidate itself. Along smooth closed loops that
+    /// correction changes little from step to step, so the first QP starts much closer to the
+    /// solution (default true). It changes only the SQP's starting point: the certified
+    /// candidate and the acceptance test are the same.
+    pub warm_start_prediction: bool,
 }
 
 impl Default for ControllerSettings {
@@ -65,11 +72,12 @@ impl Default for ControllerSettings {
             nominal_tolerance: 1e-6,
             accept_tolerance: 1e-7,
             multistart_speeds: [1.0, 0.5],
-            warm_max_iterations: 20,
+            warm_max_iterations: 10,
             multistart_perturbations: 24,
             multistart_seed: 0x7470_6d63,
             multistart_polish: 4,
             multistart_iterations: 15,
+            warm_start_prediction: true,
         }
     }
 }
@@ -194,6 +202,13 @@ pub struct Controller {
     cand_u: Vec<Input>,
     cand_x: Vec<State>,
     trial_x: Vec<State>,
+    /// Correction of the last converged nominal warm solve (SQP solution minus candidate).
+    corr_u: Vec<Input>,
+    corr_x: Vec<State>,
+    have_corr: bool,
+    /// Predicted warm start (candidate plus the last correction).
+    guess_u: Vec<Input>,
+    guess_x: Vec<State>,
     last: Option<StepReport>,
 }
 
@@ -219,6 +234,11 @@ impl Controller {
             cand_u: vec![Input::zeros(); m],
             cand_x: vec![State::zeros(); m + 1],
             trial_x: vec![State::zeros(); m + 1],
+            corr_u: vec![Input::zeros(); m],
+            corr_x: vec![State::zeros(); m + 1],
+            have_corr: false,
+            guess_u: vec![Input::zeros(); m],
+            guess_x: vec![State::zeros(); m + 1],
             last: None,
             ocp,
         })
@@ -249,6 +269,7 @@ impl Controller {
     /// Forget the warm start: the next [`Controller::step`] solves cold.
     pub fn reset(&mut self) {
         self.have_plan = false;
+        self.have_corr = false;
         self.last = None;
     }
     /// Report of the last step.
@@ -490,7 +511,9 @@ impl Controller {
         for g in &guesses {
             // a feasible guess is itself a candidate (the fallback of the fallback)
             let (eg, _) = self.ocp.evaluate(x, g)?;
-            let rep = self.solver.solve_limited(x, g, None, cap, false);
+            let rep = self
+                .solver
+                .solve_limited(x, g, None, cap, WarmMultipliers::Zero);
             total_iterations += rep.iterations;
             if rep.status == SqpStatus::Converged {
                 converged += 1;
@@ -663,20 +686,40 @@ impl Controller {
         };
         // warm start: the candidate when nominal, otherwise the previous plan shifted by one
         let rep = if nominal {
+            let predict = self.settings.warm_start_prediction && self.have_corr;
+            self.guess_u.copy_from_slice(&self.cand_u);
+            self.guess_x.copy_from_slice(&self.cand_x);
+            if predict {
+                for (g, c) in self.guess_u.iter_mut().zip(&self.corr_u) {
+                    *g += c;
+                }
+                for (g, c) in self.guess_x.iter_mut().zip(&self.corr_x) {
+                    *g += c;
+                }
+            }
             self.solver.solve_limited(
                 &xs,
-                &self.cand_u,
-                Some(&self.cand_x),
+                &self.guess_u,
+                Some(&self.guess_x),
                 self.settings.warm_max_iterations,
-                true,
+                if predict {
+                    WarmMultipliers::Predicted
+                } else {
+                    WarmMultipliers::Shifted
+                },
             )
         } else {
             let m = self.ocp.steps();
             let mut warm = self.plan_u.clone();
             warm.rotate_left(1);
             warm[m - 1] = Input::zeros();
-            self.solver
-                .solve_limited(&xs, &warm, None, self.settings.warm_max_iterations, false)
+            self.solver.solve_limited(
+                &xs,
+                &warm,
+                None,
+                self.settings.warm_max_iterations,
+                WarmMultipliers::Zero,
+            )
         };
         let e = self
             .ocp
@@ -684,6 +727,16 @@ impl Controller {
         // the SQP result is applied when feasible and cheaper (or converged and not more expensive)
         let use_sqp = admissible(&e, tol)
             && (e.cost < cand.cost || (rep.status == SqpStatus::Converged && e.cost <= cand.cost));
+        // the correction of this step predicts the next one (only from a converged nominal solve)
+        self.have_corr = nominal && use_sqp && rep.status == SqpStatus::Converged;
+        if self.have_corr {
+            for k in 0..self.cand_u.len() {
+                self.corr_u[k] = self.solver.inputs()[k] - self.cand_u[k];
+            }
+            for k in 0..self.cand_x.len() {
+                self.corr_x[k] = self.solver.states()[k] - self.cand_x[k];
+            }
+        }
         let (path, value, viol) = if use_sqp {
             self.plan_u.copy_from_slice(self.solver.inputs());
             self.plan_x.copy_from_slice(&self.trial_x);

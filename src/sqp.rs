@@ -104,7 +104,7 @@ impl Default for SqpSettings {
     fn default() -> Self {
         Self {
             max_iterations: 100,
-            kkt_tolerance: 1e-7,
+            kkt_tolerance: 1e-8,
             feasibility_tolerance: 1e-8,
             time_budget: None,
             hessian: HessianMode::ExactAugmented,
@@ -157,6 +157,19 @@ impl SqpSettings {
         }
         Ok(())
     }
+}
+
+/// Initial multipliers of a solve (they weight the curvature of the exact Hessian in the first
+/// QP, and the KKT test of the initial point uses them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WarmMultipliers {
+    /// Zero: a cold start.
+    Zero,
+    /// Those of the previous solve shifted by one stage, as the controller shifts the inputs.
+    Shifted,
+    /// Shifted, plus the correction the previous warm solve applied to its own shifted
+    /// multipliers (the multiplier half of the controller's predicted warm start).
+    Predicted,
 }
 
 /// Why the SQP stopped.
@@ -387,6 +400,10 @@ pub struct SqpSolver {
     z_shift: Vec<f64>,
     /// Whether `z` holds the multipliers of a previous solve.
     have_solved: bool,
+    /// Correction of the shifted multipliers at the last converged warm solve (final minus
+    /// shifted), added by [`WarmMultipliers::Predicted`].
+    z_corr: Vec<f64>,
+    have_z_corr: bool,
 }
 
 /// Sign/rows of D: `+u2 <= eta pi/dt`, `-u2 <= eta pi/dt`.
@@ -467,6 +484,8 @@ impl SqpSolver {
             trace: std::env::var_os("TMPC_SQP_TRACE").is_some(),
             z_shift: vec![0.0; rows],
             have_solved: false,
+            z_corr: vec![0.0; rows],
+            have_z_corr: false,
             lay,
         })
     }
@@ -654,7 +673,13 @@ impl SqpSolver {
     ///
     /// The caller guarantees finite data of the right lengths (the controller checks them).
     pub fn solve(&mut self, x0: &State, inputs: &[Input], states: Option<&[State]>) -> SqpReport {
-        self.solve_limited(x0, inputs, states, self.settings.max_iterations, false)
+        self.solve_limited(
+            x0,
+            inputs,
+            states,
+            self.settings.max_iterations,
+            WarmMultipliers::Zero,
+        )
     }
 
     /// Shift the multipliers of the last solve by one stage (as the inputs are shifted by the
@@ -686,20 +711,20 @@ impl SqpSolver {
     }
 
     /// [`SqpSolver::solve`] with an iteration cap that overrides
-    /// [`SqpSettings::max_iterations`] for this call (if smaller), and optionally the multipliers
-    /// of the previous solve shifted by one stage (for a warm start from a shifted sequence).
+    /// [`SqpSettings::max_iterations`] for this call (if smaller), and the initial multipliers
+    /// (for a warm start from a shifted sequence; without a previous solve they are zero).
     pub fn solve_limited(
         &mut self,
         x0: &State,
         inputs: &[Input],
         states: Option<&[State]>,
         max_iterations: usize,
-        shift_multipliers: bool,
+        multipliers: WarmMultipliers,
     ) -> SqpReport {
         let max_iterations = max_iterations.min(self.settings.max_iterations).max(1);
         // multipliers of the previous solve, shifted: the exact Hessian of the Lagrangian from
         // the first iteration of a warm start
-        let warm_multipliers = shift_multipliers && self.have_solved;
+        let warm_multipliers = multipliers != WarmMultipliers::Zero && self.have_solved;
         if warm_multipliers {
             self.shift_multipliers();
         }
@@ -723,6 +748,11 @@ impl SqpSolver {
         self.w[5 * m..5 * m + 3].copy_from_slice(self.ocp.target().as_slice());
         if warm_multipliers {
             self.z.copy_from_slice(&self.z_shift);
+            if self.have_z_corr && multipliers == WarmMultipliers::Predicted {
+                for (z, c) in self.z.iter_mut().zip(&self.z_corr) {
+                    *z += c;
+                }
+            }
         } else {
             self.z.iter_mut().for_each(|v| *v = 0.0);
         }
@@ -883,6 +913,12 @@ impl SqpSolver {
                 );
             }
             self.w.copy_from_slice(&self.w_trial);
+        }
+        self.have_z_corr = warm_multipliers && report.status == SqpStatus::Converged;
+        if self.have_z_corr {
+            for i in 0..n_rows {
+                self.z_corr[i] = self.z[i] - self.z_shift[i];
+            }
         }
         // export the iterate
         for k in 0..m {

@@ -260,3 +260,52 @@ fn bad_specifications_are_errors() {
         }
     }
 }
+
+/// The predicted warm start changes where the SQP starts, not what it finds: along the paper's
+/// closed loops (N = 1 and 5) every converged step has the same value as with the plain shifted
+/// warm start, and the prediction needs fewer SQP iterations in total.
+#[test]
+fn predicted_warm_start_finds_the_same_values_with_fewer_iterations() {
+    for n in [1usize, 5] {
+        let plain = ControllerSettings {
+            warm_start_prediction: false,
+            ..ControllerSettings::default()
+        };
+        let mut with = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+        let mut without = Controller::new(OcpSpec::paper(n), plain).unwrap();
+        let (mut its_with, mut its_without, mut compared) = (0, 0, 0);
+        for x0 in paper_starts() {
+            with.reset();
+            without.reset();
+            let mut x = x0;
+            // the first 25 steps: the robot is still far from x* (values >= 1e-2)
+            for k in 0..25 {
+                let a = with.step_report(&x).unwrap();
+                let b = without.step_report(&x).unwrap();
+                if k > 0 {
+                    its_with += a.sqp.iterations;
+                    its_without += b.sqp.iterations;
+                }
+                if a.path == StepPath::Sqp && b.path == StepPath::Sqp {
+                    let rel = (a.value - b.value).abs() / b.value.abs().max(1.0);
+                    assert!(
+                        rel <= 1e-8,
+                        "N={n} step {k}: {} vs {} ({:?} / {:?})",
+                        a.value,
+                        b.value,
+                        a.sqp,
+                        b.sqp
+                    );
+                    compared += 1;
+                }
+                // both loops follow the same state (the inputs agree to the SQP tolerance)
+                x = with.ocp().model().f(&x, &b.input);
+            }
+        }
+        assert!(compared >= 60, "N={n}: only {compared} steps compared");
+        assert!(
+            its_with < its_without,
+            "N={n}: {its_with} SQP iterations with prediction, {its_without} without"
+        );
+    }
+}

@@ -2,7 +2,7 @@
 //! value decrease (25) and a dense continuous-time check of the constraints between samples.
 
 use crate::controller::{Controller, StepPath};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::model::{xi, Input, State};
 use std::time::Duration;
 
@@ -47,10 +47,39 @@ impl ClosedLoop {
     }
 }
 
+/// Name the state of a rejected step: `x0` at the start, `x_k` (with the step) later.
+fn name_state(e: Error, k: usize) -> Error {
+    let name = if k == 0 { "x0" } else { "x_k" };
+    let at = |reason: String| {
+        if k == 0 {
+            reason
+        } else {
+            format!("closed-loop state at step {k}: {reason}")
+        }
+    };
+    match e {
+        Error::InvalidArgument { name: "x", reason } => Error::InvalidArgument {
+            name,
+            reason: at(reason),
+        },
+        Error::OutsideSet {
+            name: "x",
+            set,
+            reason,
+        } => Error::OutsideSet {
+            name,
+            set,
+            reason: at(reason),
+        },
+        other => other,
+    }
+}
+
 /// Simulate `steps` steps from `x0` (the controller's warm start is reset first).
 ///
 /// # Errors
-/// `x0` rejected by [`Controller::step`] (not finite, outside X, ...).
+/// `x0` rejected by [`Controller::step`] (not finite, outside X, ...), named `x0`; a later
+/// state rejected (which the nominal loop never produces) is named `x_k`, with its step.
 pub fn simulate(ctrl: &mut Controller, x0: &State, steps: usize) -> Result<ClosedLoop> {
     ctrl.reset();
     let robot = ctrl.ocp().spec().robot;
@@ -71,7 +100,7 @@ pub fn simulate(ctrl: &mut Controller, x0: &State, steps: usize) -> Result<Close
     let mut x = *x0;
     cl.states.push(x);
     for k in 0..=steps {
-        let rep = ctrl.step_report(&x)?;
+        let rep = ctrl.step_report(&x).map_err(|e| name_state(e, k))?;
         cl.values.push(rep.value);
         if k == 0 {
             if let Some((u, s)) = ctrl.plan() {
@@ -117,4 +146,38 @@ pub fn simulate(ctrl: &mut Controller, x0: &State, steps: usize) -> Result<Close
             .push(cl.values[k] - cl.stage_costs[k] - cl.values[k + 1]);
     }
     Ok(cl)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rejected_states_are_named_by_their_step() {
+        let e = Error::OutsideSet {
+            name: "x",
+            set: "X",
+            reason: "constraint 0 violated by 1".into(),
+        };
+        match name_state(e.clone(), 0) {
+            Error::OutsideSet { name, reason, .. } => {
+                assert_eq!(name, "x0");
+                assert_eq!(reason, "constraint 0 violated by 1");
+            }
+            other => panic!("{other:?}"),
+        }
+        match name_state(e, 7) {
+            Error::OutsideSet { name, reason, .. } => {
+                assert_eq!(name, "x_k");
+                assert!(reason.contains("step 7"), "{reason}");
+            }
+            other => panic!("{other:?}"),
+        }
+        // errors about other arguments keep their names
+        let other = Error::InvalidArgument {
+            name: "steps",
+            reason: "r".into(),
+        };
+        assert_eq!(name_state(other.clone(), 3), other);
+    }
 }

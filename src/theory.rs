@@ -14,7 +14,7 @@
 //!   see ERRATA).
 
 use crate::cost::check_spd;
-use crate::error::{check_all_finite, Result};
+use crate::error::{check_all_finite, Error, Result};
 use crate::model::{Robot, State};
 use crate::sets::{InputSet, Workspace, SET_TOL};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
@@ -100,6 +100,19 @@ pub fn constants(
                 q_any = q_any.max(qform(v - w, s));
             }
         }
+    }
+    // weights near the f64 range overflow the quadratic forms: an error, not a NaN or inf
+    if !(q_max.is_finite() && q_any.is_finite()) {
+        return Err(Error::InvalidArgument {
+            name: "Q",
+            reason: format!("too large: q of (21) overflows ({q_max})"),
+        });
+    }
+    if !(r_min.is_finite() && r_min > 0.0 && (q_any / r_min).is_finite()) {
+        return Err(Error::InvalidArgument {
+            name: "R",
+            reason: format!("out of range: r of (21) is {r_min}, q/r is not finite"),
+        });
     }
     Ok(Constants {
         r: r_min,

@@ -280,3 +280,27 @@ fn bad_arguments_are_rejected() {
         Err(Error::InvalidArgument { name: "R", .. })
     ));
 }
+
+/// Weights so large that the quadratic forms of (21) overflow are errors naming the weight,
+/// never a NaN or inf constant.
+#[test]
+fn overflowing_weights_are_errors_not_nan() {
+    let robot = Robot::new(0.1, 0.1, 5.0).unwrap();
+    let c = Workspace::rectangle(-2.0, 2.0, -2.0, 2.0).unwrap();
+    let target = State::new(1.5, 1.5, 0.0);
+    let q_ok = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 0.2));
+    let r_ok = Matrix2::from_diagonal(&Vector2::new(1.5, 0.5));
+    let huge_q = Matrix3::identity() * 1e307;
+    match constants(&robot, &c, &target, &huge_q, &r_ok) {
+        Err(Error::InvalidArgument { name: "Q", .. }) => {}
+        other => panic!("huge Q: {other:?}"),
+    }
+    let tiny_r = Matrix2::identity() * 1e-306;
+    match constants(&robot, &c, &target, &q_ok, &tiny_r) {
+        Err(Error::InvalidArgument { name: "R", .. }) => {}
+        other => panic!("tiny R: {other:?}"),
+    }
+    // the same weights scaled into range give finite constants
+    let k = constants(&robot, &c, &target, &(huge_q * 1e-300), &r_ok).unwrap();
+    assert!(k.q.is_finite() && k.beta_min.is_finite() && k.beta_min_any_target.is_finite());
+}

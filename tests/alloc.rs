@@ -1,7 +1,6 @@
-//! A warm, nominal `Controller::step` performs no heap allocation of its own after the first
-//! steps. Clarabel 0.11 re-creates the (empty) sub-timer map of its `solve` timer on every call,
-//! which costs exactly one small allocation per QP solve; the test counts those separately
-//! (one per SQP iteration) and requires everything else to be allocation-free.
+//! A warm, nominal `Controller::step` performs no heap allocation after the first steps: not in
+//! tmpc, not in Clarabel (whose solve timers allocated once per QP solve before the patch in
+//! `vendor/clarabel/TMPC-PATCH.md`).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -44,14 +43,15 @@ fn warm_nominal_step_does_not_allocate() {
             let allocs = ALLOCS.load(Ordering::SeqCst) - before;
             let rep = c.last_step().unwrap();
             assert!(rep.nominal);
-            // one allocation inside each Clarabel solve (its timers), nothing else
             let qp_solves = rep.sqp.iterations + rep.sqp.elastic_qps;
             counted.push((allocs, qp_solves));
             x = c.ocp().model().f(&x, &u);
         }
         assert!(
-            counted.iter().all(|&(a, q)| a == q),
+            counted.iter().all(|&(a, _)| a == 0),
             "N={n}: (allocations, QP solves) per warm step {counted:?}"
         );
+        // the steps did solve QPs (the count is not vacuous)
+        assert!(counted.iter().map(|&(_, q)| q).sum::<usize>() >= 10);
     }
 }

@@ -1,6 +1,8 @@
 //! Solver timings (criterion): one model + Jacobian evaluation, one SQP iteration (one QP
 //! subproblem with its evaluation), one cold multistart solve, and one warm closed-loop step
-//! along the closed loops of Section VI, for N in {1, 5, 10, 20}. Inputs are fixed (seeded).
+//! along the closed loops of Section VI, for N in {1, 5, 10, 20}; the cold solve also with the
+//! multistart on two threads (N = 1, 5). Inputs are fixed (seeded). Each cold-solve iteration
+//! solves the three Section VI starts, so one solve takes a third of the reported time.
 //!
 //! Run with `cargo bench`; the README lists the figures measured on the project machine.
 
@@ -73,6 +75,27 @@ fn cold_solve(c: &mut Criterion) {
     g.finish();
 }
 
+/// The same cold solves with the first multistart phase on two threads (same solutions).
+fn cold_solve_two_threads(c: &mut Criterion) {
+    let mut g = c.benchmark_group("cold_multistart_solve_2_threads");
+    g.sample_size(10);
+    for n in [1, 5] {
+        let settings = ControllerSettings {
+            multistart_threads: 2,
+            ..ControllerSettings::default()
+        };
+        let mut ctrl = Controller::new(OcpSpec::paper(n), settings).unwrap();
+        g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
+            b.iter(|| {
+                for x0 in starts() {
+                    black_box(ctrl.solve(&x0).unwrap());
+                }
+            })
+        });
+    }
+    g.finish();
+}
+
 fn warm_step(c: &mut Criterion) {
     let mut g = c.benchmark_group("warm_step_paper_loops");
     g.sample_size(20);
@@ -109,5 +132,12 @@ fn warm_step(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, model, sqp_iteration, cold_solve, warm_step);
+criterion_group!(
+    benches,
+    model,
+    sqp_iteration,
+    cold_solve,
+    cold_solve_two_threads,
+    warm_step
+);
 criterion_main!(benches);

@@ -52,6 +52,10 @@ pub struct ControllerSettings {
     /// SQP iteration cap of each multistart run in the first phase (the most promising
     /// unfinished runs are then continued with `sqp.max_iterations`).
     pub multistart_iterations: usize,
+    /// Threads for the first phase of the multistart (default 1: no thread is spawned). The
+    /// starts are independent and merged in a fixed order, so the solution is the same for any
+    /// number of threads; a cold solve on `t` threads takes about `1/t` of the time.
+    pub multistart_threads: usize,
     /// SQP iteration cap of a warm step (the cold multistart uses `sqp.max_iterations`). A warm
     /// step that needs more is cut short: the certified candidate covers it.
     pub warm_max_iterations: usize,
@@ -77,6 +81,7 @@ impl Default for ControllerSettings {
             multistart_seed: 0x7470_6d63,
             multistart_polish: 4,
             multistart_iterations: 15,
+            multistart_threads: 1,
             warm_start_prediction: true,
         }
     }
@@ -97,6 +102,15 @@ impl ControllerSettings {
                 reason: "must be >= 1".into(),
             });
         }
+        if !(1..=MAX_MULTISTART_THREADS).contains(&self.multistart_threads) {
+            return Err(Error::InvalidArgument {
+                name: "multistart_threads",
+                reason: format!(
+                    "must lie in [1, {MAX_MULTISTART_THREADS}], got {}",
+                    self.multistart_threads
+                ),
+            });
+        }
         if self.warm_max_iterations == 0 {
             return Err(Error::InvalidArgument {
                 name: "warm_max_iterations",
@@ -114,6 +128,9 @@ impl ControllerSettings {
         Ok(())
     }
 }
+
+/// Largest [`ControllerSettings::multistart_threads`].
+pub const MAX_MULTISTART_THREADS: usize = 64;
 
 /// Which sequence a step applied.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -195,6 +212,8 @@ pub struct Controller {
     ocp: Ocp,
     settings: ControllerSettings,
     solver: SqpSolver,
+    /// Extra solvers of the multistart threads (built on the first multithreaded cold solve).
+    helpers: Vec<SqpSolver>,
     constants: Constants,
     have_plan: bool,
     plan_u: Vec<Input>,
@@ -227,6 +246,7 @@ impl Controller {
         Ok(Self {
             settings,
             solver,
+            helpers: Vec::new(),
             constants,
             have_plan: false,
             plan_u: vec![Input::zeros(); m],
@@ -259,6 +279,9 @@ impl Controller {
     pub fn set_settings(&mut self, settings: ControllerSettings) -> Result<()> {
         settings.validate()?;
         self.solver.set_settings(settings.sqp)?;
+        for h in &mut self.helpers {
+            h.set_settings(settings.sqp)?;
+        }
         self.settings = settings;
         Ok(())
     }
@@ -505,36 +528,63 @@ impl Controller {
         let mut converged = 0;
         let mut total_iterations = 0;
         let tol = self.settings.accept_tolerance;
-        // phase 1: every start with a short iteration cap
+        // phase 1: every start with a short iteration cap, on `multistart_threads` threads; the
+        // runs are independent and merged in guess order, so the result does not depend on the
+        // number of threads
         let cap = self.settings.multistart_iterations;
+        let threads = self.settings.multistart_threads.min(guesses.len()).max(1);
+        while self.helpers.len() + 1 < threads {
+            self.helpers
+                .push(SqpSolver::new(&self.ocp, self.settings.sqp)?);
+        }
+        let mut runs: Vec<Option<Result<StartRun>>> = (0..guesses.len()).map(|_| None).collect();
+        {
+            let ocp = &self.ocp;
+            let guesses = &guesses;
+            let mut solvers: Vec<&mut SqpSolver> = Vec::with_capacity(threads);
+            solvers.push(&mut self.solver);
+            solvers.extend(self.helpers.iter_mut().take(threads - 1));
+            let chunks: Vec<Vec<(usize, Result<StartRun>)>> = if threads == 1 {
+                let s = solvers.pop().expect("one solver");
+                vec![run_starts(s, ocp, x, guesses, 0, 1, cap)]
+            } else {
+                std::thread::scope(|scope| {
+                    let handles: Vec<_> = solvers
+                        .into_iter()
+                        .enumerate()
+                        .map(|(t, s)| {
+                            scope.spawn(move || run_starts(s, ocp, x, guesses, t, threads, cap))
+                        })
+                        .collect();
+                    handles
+                        .into_iter()
+                        .map(|h| h.join().expect("a multistart thread panicked"))
+                        .collect()
+                })
+            };
+            for (i, r) in chunks.into_iter().flatten() {
+                runs[i] = Some(r);
+            }
+        }
         let mut unfinished: Vec<(f64, Vec<Input>, Vec<State>)> = Vec::new();
-        for g in &guesses {
-            // a feasible guess is itself a candidate (the fallback of the fallback)
-            let (eg, _) = self.ocp.evaluate(x, g)?;
-            let rep = self
-                .solver
-                .solve_limited(x, g, None, cap, WarmMultipliers::Zero);
+        for (g, run) in guesses.iter().zip(runs) {
+            let run = run.expect("every start was run")?;
+            let rep = run.report;
             total_iterations += rep.iterations;
             if rep.status == SqpStatus::Converged {
                 converged += 1;
             }
-            let e = self
-                .ocp
-                .evaluate_into(x, self.solver.inputs(), &mut self.trial_x);
-            if better(&e, &best, tol) {
-                best = Some((e, self.solver.inputs().to_vec(), rep, false));
+            if better(&run.result, &best, tol) {
+                best = Some((run.result, run.inputs.clone(), rep, false));
             }
-            if better(&eg, &best, tol) {
-                best = Some((eg, g.clone(), rep, true));
+            // a feasible guess is itself a candidate (the fallback of the fallback)
+            if better(&run.guess, &best, tol) {
+                best = Some((run.guess, g.clone(), rep, true));
             }
             if rep.status == SqpStatus::IterationLimit
                 && rep.max_violation <= UNFINISHED_MAX_VIOLATION
             {
-                unfinished.push((
-                    rep.cost,
-                    self.solver.inputs().to_vec(),
-                    self.solver.states().to_vec(),
-                ));
+                unfinished.push((rep.cost, run.inputs, run.states));
             }
         }
         // phase 2: continue the most promising unfinished runs (cheaper than the best so far)
@@ -761,6 +811,44 @@ impl Controller {
         self.last = Some(report);
         Ok(report)
     }
+}
+
+/// One phase-1 multistart run: the guess's own rollout, the SQP report, and the SQP result
+/// (rollout, inputs, multiple-shooting states).
+struct StartRun {
+    guess: SequenceEval,
+    report: SqpReport,
+    result: SequenceEval,
+    inputs: Vec<Input>,
+    states: Vec<State>,
+}
+
+/// Run the guesses `first, first + stride, ...` on `solver` (one multistart thread).
+fn run_starts(
+    solver: &mut SqpSolver,
+    ocp: &Ocp,
+    x: &State,
+    guesses: &[Vec<Input>],
+    first: usize,
+    stride: usize,
+    cap: usize,
+) -> Vec<(usize, Result<StartRun>)> {
+    let mut out = Vec::with_capacity(guesses.len() / stride + 1);
+    for i in (first..guesses.len()).step_by(stride) {
+        let run = ocp.evaluate(x, &guesses[i]).and_then(|(guess, _)| {
+            let report = solver.solve_limited(x, &guesses[i], None, cap, WarmMultipliers::Zero);
+            let (result, _) = ocp.evaluate(x, solver.inputs())?;
+            Ok(StartRun {
+                guess,
+                report,
+                result,
+                inputs: solver.inputs().to_vec(),
+                states: solver.states().to_vec(),
+            })
+        });
+        out.push((i, run));
+    }
+    out
 }
 
 /// The motions of a Lemma 2 maneuver as `(is_rotation, amount)` (rad or m), consecutive steps of

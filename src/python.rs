@@ -789,10 +789,10 @@ impl PyController {
     #[pyo3(signature = (
         robot, workspace, target, dt, horizon, eta, Q, R, beta, *,
         normalize_heading = true, max_iterations = BigInt(Ok(100)), kkt_tolerance = 1e-8,
-        time_budget = None, hessian = "exact_augmented"
+        time_budget = None, hessian = "exact_augmented", multistart_threads = BigInt(Ok(1))
     ), text_signature = "(robot, workspace, target, dt, horizon, eta, Q, R, beta, *, \
         normalize_heading=True, max_iterations=100, kkt_tolerance=1e-08, time_budget=None, \
-        hessian='exact_augmented')")]
+        hessian='exact_augmented', multistart_threads=1)")]
     fn new(
         robot: PyRef<'_, PyRobot>,
         workspace: PyRef<'_, PyWorkspace>,
@@ -808,12 +808,18 @@ impl PyController {
         kkt_tolerance: f64,
         time_budget: Option<f64>,
         hessian: &str,
+        multistart_threads: BigInt,
     ) -> PyResult<Self> {
         let target = state_arg(target, "target")?;
         let q = matrix_arg::<3, 3>(Q, "Q")?;
         let r = matrix_arg::<2, 2>(R, "R")?;
         let horizon = horizon.get("horizon", 1, crate::MAX_HORIZON as i64)? as usize;
         let max_iterations = max_iterations.get("max_iterations", 1, i64::MAX)? as usize;
+        let multistart_threads = multistart_threads.get(
+            "multistart_threads",
+            1,
+            crate::MAX_MULTISTART_THREADS as i64,
+        )? as usize;
         let time_budget = match time_budget {
             None => None,
             Some(s) if s.is_finite() && s > 0.0 => Some(
@@ -829,6 +835,7 @@ impl PyController {
         };
         let mut settings = ControllerSettings {
             normalize_heading,
+            multistart_threads,
             ..ControllerSettings::default()
         };
         settings.sqp.max_iterations = max_iterations;
@@ -922,6 +929,12 @@ impl PyController {
     #[getter]
     fn kkt_tolerance(&self) -> f64 {
         self.settings.sqp.kkt_tolerance
+    }
+    /// Threads of the first multistart phase of a cold solve (the solution does not depend on
+    /// it).
+    #[getter]
+    fn multistart_threads(&self) -> usize {
+        self.settings.multistart_threads
     }
     /// Wall-time budget of one SQP solve [s], or None.
     #[getter]

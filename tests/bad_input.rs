@@ -324,7 +324,7 @@ fn rs_controller_settings() {
     );
     invalid(
         Controller::new(
-            spec,
+            spec.clone(),
             ControllerSettings {
                 multistart_speeds: [0.0, 1.0],
                 ..ok
@@ -333,6 +333,19 @@ fn rs_controller_settings() {
         .map(|_| ()),
         "multistart_speeds",
     );
+    for threads in [0, tmpc::MAX_MULTISTART_THREADS + 1] {
+        invalid(
+            Controller::new(
+                spec.clone(),
+                ControllerSettings {
+                    multistart_threads: threads,
+                    ..ok
+                },
+            )
+            .map(|_| ()),
+            "multistart_threads",
+        );
+    }
 }
 
 fn rs_controller_state() {
@@ -340,7 +353,7 @@ fn rs_controller_state() {
     invalid(c.step(&State::new(f64::NAN, 0.0, 0.0)), "x");
     outside(c.step(&State::new(2.5, 0.0, 0.0)), "x");
     outside(c.solve(&State::new(0.0, -3.0, 0.0)), "x0");
-    outside(simulate(&mut c, &State::new(0.0, 2.1, 0.0), 3), "x");
+    outside(simulate(&mut c, &State::new(0.0, 2.1, 0.0), 3), "x0");
     let strict = ControllerSettings {
         normalize_heading: false,
         ..Default::default()

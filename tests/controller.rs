@@ -309,3 +309,46 @@ fn predicted_warm_start_finds_the_same_values_with_fewer_iterations() {
         );
     }
 }
+
+/// The multistart's first phase on two threads returns exactly the solution of one thread
+/// (bit for bit), for random states and N = 1 and 3.
+#[test]
+fn multistart_threads_do_not_change_the_solution() {
+    let mut rng = 0x9e37_79b9_7f4a_7c15_u64;
+    let mut next = move || {
+        rng = rng
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (rng >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for n in [1usize, 3] {
+        let two = ControllerSettings {
+            multistart_threads: 2,
+            ..ControllerSettings::default()
+        };
+        let mut c1 = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+        let mut c2 = Controller::new(OcpSpec::paper(n), two).unwrap();
+        for _ in 0..6 {
+            let x = State::new(
+                -1.9 + 3.8 * next(),
+                -1.9 + 3.8 * next(),
+                -3.1 + 6.2 * next(),
+            );
+            let a = c1.solve(&x).unwrap();
+            let b = c2.solve(&x).unwrap();
+            assert_eq!(a.cost.to_bits(), b.cost.to_bits(), "N={n} x={x:?}");
+            assert_eq!(a.inputs, b.inputs);
+            assert_eq!(a.starts, b.starts);
+            assert_eq!(a.total_iterations, b.total_iterations);
+            // and the closed loops that follow are the same
+            let (mut xa, mut xb) = (x, x);
+            for _ in 0..5 {
+                let ua = c1.step(&xa).unwrap();
+                let ub = c2.step(&xb).unwrap();
+                assert_eq!(ua, ub);
+                xa = c1.ocp().model().f(&xa, &ua);
+                xb = c2.ocp().model().f(&xb, &ub);
+            }
+        }
+    }
+}

@@ -229,7 +229,18 @@ def test_controller_properties(ctrl5: tmpc.Controller) -> None:
         None,
         "exact_augmented",
     )
+    assert c.multistart_threads == 1 and isinstance(c.multistart_threads, int)
     assert "Controller(" in repr(c)
+
+
+def test_multistart_threads_give_the_same_solution(ctrl5: tmpc.Controller) -> None:
+    two = controller(5, multistart_threads=2)
+    assert two.multistart_threads == 2
+    for x0 in STARTS:
+        a, b = ctrl5.solve(x0), two.solve(x0)
+        assert a.cost == b.cost  # bit for bit: the runs are merged in a fixed order
+        np.testing.assert_array_equal(a.u, b.u)
+        assert a.starts == b.starts and a.total_iterations == b.total_iterations
 
 
 def test_controller_accepts_array_likes() -> None:

@@ -1,0 +1,72 @@
+//! Per-step statistics of the warm controller step along the closed loops of Section VI (the
+//! three initial states, 60 steps each, repeated 5 times): median, p90, p99 and max step time,
+//! SQP iterations per step, Clarabel iterations per QP, and how often the certified fallback was
+//! applied. The criterion bench `warm_step_paper_loops` reports the mean over the same loops;
+//! this example gives the distribution.
+//!
+//! `cargo run --release --example warm_step_stats -- 1 5` (horizons; default 1 and 5).
+//! `--no-prediction` starts every warm SQP from the plain shifted candidate instead.
+
+use std::f64::consts::{FRAC_PI_2, PI};
+use tmpc::{Controller, ControllerSettings, OcpSpec, State, StepPath};
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    let i = ((sorted.len() - 1) as f64 * p).round() as usize;
+    sorted[i]
+}
+
+fn main() -> Result<(), tmpc::Error> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let prediction = !args.iter().any(|a| a == "--no-prediction");
+    let mut horizons: Vec<usize> = args.iter().filter_map(|a| a.parse().ok()).collect();
+    if horizons.is_empty() {
+        horizons = vec![1, 5];
+    }
+    let starts = [
+        State::new(-1.5, 1.5, FRAC_PI_2),
+        State::new(-1.5, -1.5, PI),
+        State::new(1.5, -1.5, 0.0),
+    ];
+    println!("warm_start_prediction = {prediction}");
+    println!(
+        "   N  steps  median µs   p90 µs   p99 µs   max µs  SQP it/step  IPM it/QP  fallbacks"
+    );
+    for n in horizons {
+        let settings = ControllerSettings {
+            warm_start_prediction: prediction,
+            ..ControllerSettings::default()
+        };
+        let mut ctrl = Controller::new(OcpSpec::paper(n), settings)?;
+        let mut times = Vec::new();
+        let (mut sqp_its, mut qp_its, mut fallbacks) = (0usize, 0usize, 0usize);
+        for _ in 0..5 {
+            for x0 in starts {
+                ctrl.reset();
+                let mut x = x0;
+                for k in 0..60 {
+                    let r = ctrl.step_report(&x)?;
+                    if k > 0 {
+                        times.push(r.solve_time.as_secs_f64() * 1e6);
+                        sqp_its += r.sqp.iterations;
+                        qp_its += r.sqp.qp_iterations;
+                        fallbacks += usize::from(r.path == StepPath::Fallback);
+                    }
+                    x = ctrl.ocp().model().f(&x, &r.input);
+                }
+            }
+        }
+        times.sort_by(f64::total_cmp);
+        let steps = times.len();
+        println!(
+            "{n:>4} {steps:>6} {:>10.0} {:>8.0} {:>8.0} {:>8.0} {:>12.2} {:>10.1} {:>10}",
+            percentile(&times, 0.5),
+            percentile(&times, 0.9),
+            percentile(&times, 0.99),
+            times[steps - 1],
+            sqp_its as f64 / steps as f64,
+            qp_its as f64 / sqp_its.max(1) as f64,
+            fallbacks
+        );
+    }
+    Ok(())
+}

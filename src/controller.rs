@@ -584,21 +584,33 @@ impl Controller {
             if rep.status == SqpStatus::IterationLimit
                 && rep.max_violation <= UNFINISHED_MAX_VIOLATION
             {
-                unfinished.push((rep.cost, run.inputs, run.states));
+                // ranked by the cost of the rollout, the measure `best` uses
+                unfinished.push((run.result.cost, run.inputs, run.states));
             }
         }
-        // phase 2: continue the most promising unfinished runs (cheaper than the best so far)
+        // phase 2: continue the most promising unfinished runs (no more expensive than the best
+        // so far: the best itself may be an unfinished run, and it is then finished)
         unfinished.sort_by(|a, b| a.0.total_cmp(&b.0));
         for (cost, u, xs) in unfinished.iter().take(MULTISTART_CONTINUED) {
-            if best.as_ref().is_some_and(|(b, _, _, _)| *cost >= b.cost) {
+            if best.as_ref().is_some_and(|(b, _, _, _)| *cost > b.cost) {
                 break;
             }
+            // the unfinished run that is the best so far: its converged continuation replaces it
+            // even if a little more expensive (it is the same local solution, now feasible to
+            // the SQP tolerance instead of only to the accept tolerance)
+            let finishing_best = best.as_ref().is_some_and(|(b, _, _, _)| *cost == b.cost);
             let rep = self.solver.solve(x, u, Some(xs));
             total_iterations += rep.iterations;
             let e = self
                 .ocp
                 .evaluate_into(x, self.solver.inputs(), &mut self.trial_x);
-            if better(&e, &best, tol) {
+            let refines_best = finishing_best
+                && rep.status == SqpStatus::Converged
+                && admissible(&e, tol)
+                && best.as_ref().is_some_and(|(b, _, _, _)| {
+                    e.cost <= b.cost + CONTINUATION_COST_SLACK * b.cost.abs().max(1.0)
+                });
+            if refines_best || better(&e, &best, tol) {
                 best = Some((e, self.solver.inputs().to_vec(), rep, false));
             }
         }
@@ -893,6 +905,9 @@ fn admissible(e: &SequenceEval, tol: f64) -> bool {
 
 /// Unfinished multistart runs whose (multiple-shooting) violation is below this are continued.
 pub const UNFINISHED_MAX_VIOLATION: f64 = 1e-2;
+/// Relative cost increase allowed when the converged continuation of an unfinished best run
+/// replaces it (the value accuracy the SQP tolerances are chosen for).
+pub const CONTINUATION_COST_SLACK: f64 = 1e-8;
 /// How many unfinished multistart runs are continued to full convergence.
 pub const MULTISTART_CONTINUED: usize = 3;
 

@@ -81,8 +81,11 @@ pub struct SqpSettings {
     /// Tolerance on the scaled stationarity and complementarity.
     pub kkt_tolerance: f64,
     /// Tolerance on the largest constraint violation (dynamics in the max-norm, inequalities).
-    /// The default 1e-8 sits above the accuracy floor of the interior-point QP steps (~1e-9
-    /// absolute on these problems).
+    /// The default 1e-9 keeps the rollout of a converged sequence within a few 1e-9 of the
+    /// terminal equality, so its cost matches IPOPT's optimal value to about 1e-9 relative
+    /// (with 1e-8 the rollout missed x* by 2e-8 and undercut the optimum by 1.1e-8 relative).
+    /// It sits above the accuracy floor of the QP steps at `qp_tolerance = 1e-10` (converged
+    /// iterates show 3e-10 to 7e-10).
     pub feasibility_tolerance: f64,
     /// Optional wall-time budget for one solve.
     pub time_budget: Option<Duration>,
@@ -105,7 +108,7 @@ impl Default for SqpSettings {
         Self {
             max_iterations: 100,
             kkt_tolerance: 1e-8,
-            feasibility_tolerance: 1e-8,
+            feasibility_tolerance: 1e-9,
             time_budget: None,
             hessian: HessianMode::ExactAugmented,
             qp_max_iterations: 200,

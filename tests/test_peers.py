@@ -3,7 +3,8 @@
 Needs tmpc's Rust extension (``tmpc._core``) and casadi. The CasADi reference value of each
 cold problem is the best of a multistart (structured Lemma 2 guesses plus random
 perturbations) with IPOPT at tol 1e-10; tmpc's cold multistart ``Controller.solve`` must
-agree with it to 1e-6 relative and must not be worse.
+agree with it to 1e-8 relative (the accuracy issue 3 asks of the default tolerances) and must not
+be worse.
 """
 
 from __future__ import annotations
@@ -48,7 +49,7 @@ def test_paper_cold_values_agree(casadi_best, tmpc_controllers, N, i):
     ref = casadi_best[(N, i)].cost
     assert math.isfinite(sol.cost)
     rel = abs(sol.cost - ref) / abs(ref)
-    assert rel <= 1e-6, f"tmpc {sol.cost!r} vs CasADi {ref!r} (rel {rel:.2e})"
+    assert rel <= 1e-8, f"tmpc {sol.cost!r} vs CasADi {ref!r} (rel {rel:.2e})"
     assert sol.cost <= ref * (1 + 1e-9), f"tmpc {sol.cost!r} worse than CasADi {ref!r}"
 
 
@@ -77,7 +78,7 @@ def test_second_setup_cold_values_agree():
         ctrl.reset()
         sol = ctrl.solve(x0)
         ref = ms.best.cost
-        assert abs(sol.cost - ref) <= 1e-6 * abs(ref), (x0, sol.cost, ref)
+        assert abs(sol.cost - ref) <= 1e-8 * abs(ref), (x0, sol.cost, ref)
         assert sol.cost <= ref * (1 + 1e-9), (x0, sol.cost, ref)
 
 

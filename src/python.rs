@@ -789,10 +789,11 @@ impl PyController {
     #[pyo3(signature = (
         robot, workspace, target, dt, horizon, eta, Q, R, beta, *,
         normalize_heading = true, max_iterations = BigInt(Ok(100)), kkt_tolerance = 1e-8,
-        time_budget = None, hessian = "exact_augmented", multistart_threads = BigInt(Ok(1))
+        time_budget = None, hessian = "exact_augmented", multistart_threads = BigInt(Ok(1)),
+        qp_failure_period = BigInt(Ok(0))
     ), text_signature = "(robot, workspace, target, dt, horizon, eta, Q, R, beta, *, \
         normalize_heading=True, max_iterations=100, kkt_tolerance=1e-08, time_budget=None, \
-        hessian='exact_augmented', multistart_threads=1)")]
+        hessian='exact_augmented', multistart_threads=1, qp_failure_period=0)")]
     fn new(
         robot: PyRef<'_, PyRobot>,
         workspace: PyRef<'_, PyWorkspace>,
@@ -809,6 +810,7 @@ impl PyController {
         time_budget: Option<f64>,
         hessian: &str,
         multistart_threads: BigInt,
+        qp_failure_period: BigInt,
     ) -> PyResult<Self> {
         let target = state_arg(target, "target")?;
         let q = matrix_arg::<3, 3>(Q, "Q")?;
@@ -820,6 +822,7 @@ impl PyController {
             1,
             crate::MAX_MULTISTART_THREADS as i64,
         )? as usize;
+        let qp_failure_period = qp_failure_period.get("qp_failure_period", 0, i64::MAX)? as usize;
         let time_budget = match time_budget {
             None => None,
             Some(s) if s.is_finite() && s > 0.0 => Some(
@@ -842,6 +845,7 @@ impl PyController {
         settings.sqp.kkt_tolerance = kkt_tolerance;
         settings.sqp.time_budget = time_budget;
         settings.sqp.hessian = parse_hessian(hessian)?;
+        settings.sqp.qp_failure_period = qp_failure_period;
         let spec = OcpSpec {
             robot: robot.inner,
             workspace: workspace.inner.clone(),
@@ -935,6 +939,12 @@ impl PyController {
     #[getter]
     fn multistart_threads(&self) -> usize {
         self.settings.multistart_threads
+    }
+    /// Fault injection: every ``qp_failure_period``-th QP of a solve is reported as failed
+    /// (0: never).
+    #[getter]
+    fn qp_failure_period(&self) -> usize {
+        self.settings.sqp.qp_failure_period
     }
     /// Wall-time budget of one SQP solve [s], or None.
     #[getter]

@@ -101,6 +101,10 @@ pub struct SqpSettings {
     pub min_step: f64,
     /// Weight of the l1 slacks of the elastic QP.
     pub elastic_weight: f64,
+    /// Fault injection for robustness tests: when `k > 0`, every `k`-th QP of a solve (counted
+    /// from 1, normal and elastic QPs alike) is reported as failed without calling Clarabel, as
+    /// if the QP solver had broken down. `0` (the default) never injects a failure.
+    pub qp_failure_period: usize,
 }
 
 impl Default for SqpSettings {
@@ -116,6 +120,7 @@ impl Default for SqpSettings {
             armijo: 1e-4,
             min_step: 1e-10,
             elastic_weight: 1e3,
+            qp_failure_period: 0,
         }
     }
 }
@@ -774,6 +779,13 @@ impl SqpSolver {
         };
         let exact = self.settings.hessian != HessianMode::GaussNewton;
         self.fallbacks_to_projection = 0;
+        // QPs of this solve, for the fault injection of `qp_failure_period`
+        let mut qp_count = 0usize;
+        let period = self.settings.qp_failure_period;
+        let mut forced_failure = || {
+            qp_count += 1;
+            period > 0 && qp_count.is_multiple_of(period)
+        };
         let mut have_multipliers = warm_multipliers;
         loop {
             let cost = self.evaluate(true, exact);
@@ -803,13 +815,21 @@ impl SqpSolver {
             // QP subproblem
             self.fill_qp(exact && have_multipliers);
             report.iterations += 1;
-            let outcome = solve_qp(&mut self.qp);
+            let outcome = if forced_failure() {
+                (QpOutcome::Failed, 0)
+            } else {
+                solve_qp(&mut self.qp)
+            };
             report.qp_iterations += outcome.1;
             let elastic = match outcome.0 {
                 QpOutcome::Solved => false,
                 QpOutcome::Infeasible | QpOutcome::Failed => {
                     copy_into_elastic(&self.qp, &mut self.eqp);
-                    let o = solve_qp(&mut self.eqp);
+                    let o = if forced_failure() {
+                        (QpOutcome::Failed, 0)
+                    } else {
+                        solve_qp(&mut self.eqp)
+                    };
                     report.qp_iterations += o.1;
                     report.elastic_qps += 1;
                     match o.0 {

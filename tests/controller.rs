@@ -97,6 +97,46 @@ fn tiny_time_budget_falls_back_and_converges() {
     }
 }
 
+/// Forced QP failures (fault injection): with every QP failing, the SQP reports
+/// `numerical_failure`, every warm step applies the certified candidate, and the loop still
+/// converges with admissible inputs; with every third QP failing (the elastic QP takes over) the
+/// same holds.
+#[test]
+fn forced_qp_failures_fall_back_and_converge() {
+    for period in [1usize, 3] {
+        let settings = ControllerSettings {
+            sqp: SqpSettings {
+                qp_failure_period: period,
+                ..Default::default()
+            },
+            ..Default::default()
+        };
+        let mut c = Controller::new(OcpSpec::paper(1), settings).unwrap();
+        let x0 = paper_starts()[0];
+        if period == 1 {
+            // the cold solve returns the best guess itself: admissible, not optimal
+            let sol = c.solve(&x0).unwrap();
+            assert_eq!(sol.sqp.status, tmpc::SqpStatus::NumericalFailure);
+            assert_eq!(sol.sqp.iterations, 1);
+            assert_eq!(sol.sqp.qp_iterations, 0);
+            assert!(sol.max_violation <= c.settings().accept_tolerance);
+            let mut x = x0;
+            let _ = c.step(&x).map(|u| x = c.ocp().model().f(&x, &u));
+            for _ in 0..20 {
+                let rep = c.step_report(&x).unwrap();
+                assert!(rep.sqp.iterations <= 1);
+                assert!(
+                    rep.path == StepPath::Fallback || rep.sqp.status == tmpc::SqpStatus::Converged,
+                    "{rep:?}"
+                );
+                x = c.ocp().model().f(&x, &rep.input);
+            }
+        }
+        let cl = check_loop(&mut c, &x0, 80, 1e-3);
+        assert!(cl.fallbacks() > 0, "period {period}: no fallback used");
+    }
+}
+
 #[test]
 fn perturbed_states_keep_inputs_admissible() {
     let mut c = Controller::new(OcpSpec::paper(3), ControllerSettings::default()).unwrap();

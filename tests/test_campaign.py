@@ -279,11 +279,20 @@ def test_faults_converge(fault_report: dict[str, Any]) -> None:
             "sqp_1_iteration",
             "time_budget_1us",
             "sqp_1_iteration_theorem_beta",
+            "qp_fail_all",
+            "qp_fail_every_3",
         ):
             r = by[case, setup]
             assert r["converged_fraction"] == 1.0, (case, setup)
             assert r["violating_runs"] == 0
             assert r["fallbacks"] > 0  # the certified fallback carries these loops
+        # every QP failing: a solve either fails (numerical_failure) or converges without a QP
+        # (the warm start already meets the KKT test)
+        statuses = by["qp_fail_all", setup]["statuses"]
+        assert "cold:numerical_failure" in statuses, statuses
+        assert all(
+            k.endswith((":numerical_failure", ":converged")) for k in statuses
+        ), statuses
         # with beta >= q/r the decrease (25) holds even with one SQP iteration (Theorem 6)
         assert by["sqp_1_iteration_theorem_beta", setup]["decrease_failures"] == 0
         # ±5 % wheel-speed errors, and a one-step delay compensated by prediction: converge

@@ -25,9 +25,9 @@ sorted by (setup, N, case, start) before aggregation. Everything but the wall ti
 between a local and a Dask run (:func:`deterministic`).
 
 **Faults and disturbances** (``--faults``, :data:`FAULT_CASES`) run on the first
-``--fault-starts`` starts: the SQP capped at one iteration, a 1 µs time budget (both with the
-exact model, so (25) is still checked; the first also with beta = 1.01 q/r, where Theorem 6
-guarantees (25)), wheel-speed errors of ±5 % (the commanded ``u`` is
+``--fault-starts`` starts: the SQP capped at one iteration, a 1 µs time budget, forced QP
+failures (every QP, or every third QP of a solve, reported as failed; all with the exact model,
+so (25) is still checked; the first also with beta = 1.01 q/r, where Theorem 6 guarantees (25)), wheel-speed errors of ±5 % (the commanded ``u`` is
 turned into wheel speeds by (2), each scaled by ``1 ± 0.05``, sign pattern by start index, and
 back), a one-step actuation delay (plain, and compensated by giving the controller
 ``f(x_k, u_(k-1))``), and additive Gaussian measurement noise of several levels
@@ -272,6 +272,9 @@ class Case:
         SQP iteration cap (``Controller(max_iterations=...)``); None: the default.
     time_budget : float or None
         SQP wall-time budget [s] (``Controller(time_budget=...)``); None: none.
+    qp_failure_period : int
+        Forced QP failures: every ``k``-th QP of a solve is reported as failed
+        (``Controller(qp_failure_period=k)``); 0: none.
     wheel_error : float
         Relative wheel-speed error: the robot turns its wheels at ``(1 + s_i e) omega_i`` of the
         commanded ``omega_i`` (2), signs ``s_i`` from the start index (``++, +-, -+, --``).
@@ -291,6 +294,7 @@ class Case:
     description: str
     max_iterations: int | None = None
     time_budget: float | None = None
+    qp_failure_period: int = 0
     wheel_error: float = 0.0
     noise: float = 0.0
     delay: int = 0
@@ -309,6 +313,8 @@ class Case:
             s["max_iterations"] = self.max_iterations
         if self.time_budget is not None:
             s["time_budget"] = self.time_budget
+        if self.qp_failure_period:
+            s["qp_failure_period"] = self.qp_failure_period
         return s
 
 
@@ -324,6 +330,12 @@ FAULT_CASES: tuple[Case, ...] = (
         "sqp_1_iteration", "SQP capped at 1 iteration (cold and warm)", max_iterations=1
     ),
     Case("time_budget_1us", "SQP wall-time budget of 1 µs per solve", time_budget=1e-6),
+    Case("qp_fail_all", "every QP reported as failed (forced)", qp_failure_period=1),
+    Case(
+        "qp_fail_every_3",
+        "every third QP of a solve reported as failed (forced)",
+        qp_failure_period=3,
+    ),
     Case(
         "sqp_1_iteration_theorem_beta",
         "SQP capped at 1 iteration, beta = 1.01 q/r (Theorem 6 holds)",
@@ -665,7 +677,14 @@ _local = threading.local()
 def _controller(setup: Setup, horizon: int, case: Case) -> Any:
     cache: dict[tuple[Any, ...], Any] = getattr(_local, "ctrls", None) or {}
     _local.ctrls = cache
-    key = (setup, horizon, case.max_iterations, case.time_budget, case.theorem_beta)
+    key = (
+        setup,
+        horizon,
+        case.max_iterations,
+        case.time_budget,
+        case.qp_failure_period,
+        case.theorem_beta,
+    )
     if key not in cache:
         s = setup
         if case.theorem_beta:

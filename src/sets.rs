@@ -265,7 +265,17 @@ impl Workspace {
             let aq = (q[1] - cen[1]).atan2(q[0] - cen[0]);
             ap.total_cmp(&aq)
         });
-        Self::polygon(&pts)
+        // the vertices come from `b`: a vertex the polygon rejects (too far out) names `b`
+        Self::polygon(&pts).map_err(|e| match e {
+            Error::InvalidArgument {
+                name: "vertices",
+                reason,
+            } => Error::InvalidArgument {
+                name: "b",
+                reason: format!("a vertex of the half-spaces is out of range: {reason}"),
+            },
+            other => other,
+        })
     }
 
     /// Outward unit normals `a_i`.

@@ -90,6 +90,13 @@ fn rs_halfspaces() {
         Workspace::from_halfspaces(&v(&[(0., 0.), (0., 1.), (-1., -1.)]), &[1.0; 3]),
         "a",
     );
+    // found by hypothesis: a vertex beyond MAX_COORDINATE was reported as `vertices`, an
+    // argument the caller never passed
+    let six = v(&[(0., 1.), (0., 1.), (0., 1.), (0., -1.), (1., 0.), (-1., 0.)]);
+    invalid(
+        Workspace::from_halfspaces(&six, &[0.0, 0.0, 0.0, 1.3407807929942597e154, 0.0, 1e308]),
+        "b",
+    );
 }
 
 fn rs_discretization() {

@@ -538,38 +538,33 @@ impl Controller {
             self.helpers
                 .push(SqpSolver::new(&self.ocp, self.settings.sqp)?);
         }
-        let mut runs: Vec<Option<Result<StartRun>>> = (0..guesses.len()).map(|_| None).collect();
-        {
-            let ocp = &self.ocp;
-            let guesses = &guesses;
-            let mut solvers: Vec<&mut SqpSolver> = Vec::with_capacity(threads);
-            solvers.push(&mut self.solver);
-            solvers.extend(self.helpers.iter_mut().take(threads - 1));
-            let chunks: Vec<Vec<(usize, Result<StartRun>)>> = if threads == 1 {
-                let s = solvers.pop().expect("one solver");
-                vec![run_starts(s, ocp, x, guesses, 0, 1, cap)]
-            } else {
-                std::thread::scope(|scope| {
-                    let handles: Vec<_> = solvers
-                        .into_iter()
-                        .enumerate()
-                        .map(|(t, s)| {
-                            scope.spawn(move || run_starts(s, ocp, x, guesses, t, threads, cap))
-                        })
-                        .collect();
-                    handles
-                        .into_iter()
-                        .map(|h| h.join().expect("a multistart thread panicked"))
-                        .collect()
-                })
-            };
-            for (i, r) in chunks.into_iter().flatten() {
-                runs[i] = Some(r);
-            }
-        }
-        let mut unfinished: Vec<(f64, Vec<Input>, Vec<State>)> = Vec::new();
-        for (g, run) in guesses.iter().zip(runs) {
-            let run = run.expect("every start was run")?;
+        // thread t runs the guesses t, t + threads, ...: the helpers on spawned threads, the
+        // controller's own solver on this one (with one thread nothing is spawned)
+        let mut runs = {
+            let (ocp, guesses, solver) = (&self.ocp, &guesses, &mut self.solver);
+            let helpers = &mut self.helpers[..threads - 1];
+            std::thread::scope(|scope| {
+                let handles: Vec<_> = helpers
+                    .iter_mut()
+                    .enumerate()
+                    .map(|(h, s)| {
+                        scope.spawn(move || run_starts(s, ocp, x, guesses, h + 1, threads, cap))
+                    })
+                    .collect();
+                let mut runs = run_starts(solver, ocp, x, guesses, 0, threads, cap);
+                for h in handles {
+                    runs.extend(h.join().expect("a multistart thread panicked"));
+                }
+                runs
+            })
+        };
+        runs.sort_by_key(|(i, _)| *i);
+        // the guess whose SQP run is the best so far (None: the best is a guess or a later run)
+        let mut best_run: Option<usize> = None;
+        let mut unfinished: Vec<(f64, usize, Vec<Input>, Vec<State>)> = Vec::new();
+        for (i, run) in runs {
+            let run = run?;
+            let g = &guesses[i];
             let rep = run.report;
             total_iterations += rep.iterations;
             if rep.status == SqpStatus::Converged {
@@ -577,29 +572,31 @@ impl Controller {
             }
             if better(&run.result, &best, tol) {
                 best = Some((run.result, run.inputs.clone(), rep, false));
+                best_run = Some(i);
             }
             // a feasible guess is itself a candidate (the fallback of the fallback)
             if better(&run.guess, &best, tol) {
                 best = Some((run.guess, g.clone(), rep, true));
+                best_run = None;
             }
             if rep.status == SqpStatus::IterationLimit
                 && rep.max_violation <= UNFINISHED_MAX_VIOLATION
             {
                 // ranked by the cost of the rollout, the measure `best` uses
-                unfinished.push((run.result.cost, run.inputs, run.states));
+                unfinished.push((run.result.cost, i, run.inputs, run.states));
             }
         }
         // phase 2: continue the most promising unfinished runs (no more expensive than the best
         // so far: the best itself may be an unfinished run, and it is then finished)
         unfinished.sort_by(|a, b| a.0.total_cmp(&b.0));
-        for (cost, u, xs) in unfinished.iter().take(MULTISTART_CONTINUED) {
+        for (cost, i, u, xs) in unfinished.iter().take(MULTISTART_CONTINUED) {
             if best.as_ref().is_some_and(|(b, _, _, _)| *cost > b.cost) {
                 break;
             }
             // the unfinished run that is the best so far: its converged continuation replaces it
             // even if a little more expensive (it is the same local solution, now feasible to
             // the SQP tolerance instead of only to the accept tolerance)
-            let finishing_best = best.as_ref().is_some_and(|(b, _, _, _)| *cost == b.cost);
+            let finishing_best = best_run == Some(*i);
             let rep = self.solver.solve(x, u, Some(xs));
             total_iterations += rep.iterations;
             let e = self
@@ -613,6 +610,7 @@ impl Controller {
                 });
             if refines_best || better(&e, &best, tol) {
                 best = Some((e, self.solver.inputs().to_vec(), rep, false));
+                best_run = None;
             }
         }
         // polish: small seeded perturbations of the best result, re-solved, to leave saddle

@@ -1082,7 +1082,8 @@ fn simulate(
     let c = ctrl.get();
     let cl = py.detach(|| {
         c.with_inner(|inner| {
-            core_simulate(inner, &x0, steps).map_err(|e| rename(e, &[("x", "x0")]))
+            // the core names a rejected start `x0` and a rejected later state `x_k`
+            core_simulate(inner, &x0, steps)
         })
     })?;
     Ok(PyClosedLoop::new(py, &cl))

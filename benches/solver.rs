@@ -51,9 +51,9 @@ fn sqp_iteration(c: &mut Criterion) {
         let x0 = starts()[0];
         let m =
             &maneuvers(&x0, ocp.target(), 0.5, ocp.turn_rate_set(), ocp.workspace()).unwrap()[0];
-        let guess = guess_24(&x0, n, m);
+        let guess = guess_24(&x0, n, m).unwrap();
         g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
-            b.iter(|| s.solve(black_box(&x0), black_box(&guess), None))
+            b.iter(|| s.solve(black_box(&x0), black_box(&guess), None).unwrap())
         });
     }
     g.finish();

@@ -18,7 +18,7 @@
 //!   the same); reported in [`StepReport::heading_shift`]. Can be turned off.
 
 use crate::error::{check_all_finite, Error, Result};
-use crate::maneuver::{guess_24, maneuvers, Maneuver};
+use crate::maneuver::{guess_24_unchecked, maneuvers, Maneuver};
 use crate::model::{Input, State};
 use crate::ocp::{Ocp, OcpSpec, SequenceEval};
 use crate::sets::SET_TOL;
@@ -35,9 +35,18 @@ pub struct ControllerSettings {
     /// Remark 3: shift headings outside E by a multiple of `2 pi` (default true). When false, a
     /// state outside E is an error.
     pub normalize_heading: bool,
-    /// A measured state within this max-norm distance of the predicted one counts as nominal
-    /// (the shifted sequence is then feasible by construction).
+    /// A measured state within this max-norm distance of the predicted one counts as nominal:
+    /// the shifted sequence is tried as the certified candidate and the predicted warm start is
+    /// used (the candidate is checked for admissibility either way). At most
+    /// `accept_tolerance` (a shifted plan rolled out from a state `d` away misses x* by about
+    /// `d`, so beyond it the shift is never admissible).
     pub nominal_tolerance: f64,
+    /// A measured state outside X∩E by at most this much (metres for the position, radians for
+    /// the heading when Remark 3 is off) is projected onto X∩E and the step goes on from the
+    /// projected state ([`StepReport::projection`]); further out it is an error naming `x`.
+    /// States within [`SET_TOL`] are used as they are. Must lie in
+    /// `[SET_TOL, MAX_STATE_TOLERANCE]`.
+    pub state_tolerance: f64,
     /// Largest constraint violation (rollout with the exact model) accepted for an applied
     /// sequence; the terminal equality is measured in the max-norm.
     pub accept_tolerance: f64,
@@ -74,7 +83,8 @@ impl Default for ControllerSettings {
         Self {
             sqp: SqpSettings::default(),
             normalize_heading: true,
-            nominal_tolerance: 1e-6,
+            nominal_tolerance: 1e-8,
+            state_tolerance: 1e-6,
             accept_tolerance: 1e-7,
             multistart_speeds: [1.0, 0.5],
             warm_max_iterations: 10,
@@ -97,6 +107,61 @@ impl ControllerSettings {
         self.sqp.validate()?;
         crate::error::check_positive("nominal_tolerance", self.nominal_tolerance)?;
         crate::error::check_positive("accept_tolerance", self.accept_tolerance)?;
+        crate::error::check_positive("state_tolerance", self.state_tolerance)?;
+        if !(self.sqp.feasibility_tolerance..=MAX_ACCEPT_TOLERANCE).contains(&self.accept_tolerance)
+        {
+            return Err(Error::InvalidArgument {
+                name: "accept_tolerance",
+                reason: format!(
+                    "must lie in [sqp.feasibility_tolerance, {MAX_ACCEPT_TOLERANCE:e}] = [{:e}, \
+                     {MAX_ACCEPT_TOLERANCE:e}] (a converged SQP result must be acceptable, and \
+                     an applied plan must end at x* to this max-norm distance), got {:e}",
+                    self.sqp.feasibility_tolerance, self.accept_tolerance
+                ),
+            });
+        }
+        if self.nominal_tolerance > self.accept_tolerance {
+            return Err(Error::InvalidArgument {
+                name: "nominal_tolerance",
+                reason: format!(
+                    "must not exceed accept_tolerance ({:e}): the shifted plan rolled out from \
+                     a state that far from the predicted one misses x* by about as much, got {:e}",
+                    self.accept_tolerance, self.nominal_tolerance
+                ),
+            });
+        }
+        if !(SET_TOL..=MAX_STATE_TOLERANCE).contains(&self.state_tolerance) {
+            return Err(Error::InvalidArgument {
+                name: "state_tolerance",
+                reason: format!(
+                    "must lie in [SET_TOL, MAX_STATE_TOLERANCE] = [{SET_TOL:e}, \
+                     {MAX_STATE_TOLERANCE:e}], got {:e}",
+                    self.state_tolerance
+                ),
+            });
+        }
+        for (name, v) in [
+            ("multistart_perturbations", self.multistart_perturbations),
+            ("multistart_polish", self.multistart_polish),
+        ] {
+            if v > MAX_MULTISTART_STARTS {
+                return Err(Error::InvalidArgument {
+                    name,
+                    reason: format!("must be at most {MAX_MULTISTART_STARTS}, got {v}"),
+                });
+            }
+        }
+        for (name, v) in [
+            ("multistart_iterations", self.multistart_iterations),
+            ("warm_max_iterations", self.warm_max_iterations),
+        ] {
+            if v > MAX_ITERATIONS {
+                return Err(Error::InvalidArgument {
+                    name,
+                    reason: format!("must be at most {MAX_ITERATIONS}, got {v}"),
+                });
+            }
+        }
         if self.multistart_iterations == 0 {
             return Err(Error::InvalidArgument {
                 name: "multistart_iterations",
@@ -130,8 +195,26 @@ impl ControllerSettings {
     }
 }
 
-/// Largest [`ControllerSettings::multistart_threads`].
+/// Largest [`ControllerSettings::multistart_threads`] accepted. A cold solve uses at most as
+/// many threads as the machine runs in parallel (`std::thread::available_parallelism`): more
+/// would only cost memory (one SQP workspace each); the solution does not depend on it.
 pub const MAX_MULTISTART_THREADS: usize = 64;
+
+/// Largest [`ControllerSettings::accept_tolerance`]: an applied plan ends within this max-norm
+/// distance of x* (beyond it the terminal equality (15c) would mean little).
+pub const MAX_ACCEPT_TOLERANCE: f64 = 1e-6;
+
+/// Largest [`ControllerSettings::state_tolerance`] (m, rad): a measured state further outside
+/// X∩E is an error, not something to project.
+pub const MAX_STATE_TOLERANCE: f64 = 1e-3;
+
+/// Largest [`ControllerSettings::multistart_perturbations`] and
+/// [`ControllerSettings::multistart_polish`] (each is one SQP solve of a cold step).
+pub const MAX_MULTISTART_STARTS: usize = 1000;
+
+/// Largest iteration cap of [`ControllerSettings`] (`multistart_iterations`,
+/// `warm_max_iterations`); [`SqpSettings::max_iterations`] has the same bound.
+pub const MAX_ITERATIONS: usize = 100_000;
 
 /// Which sequence a step applied.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -202,6 +285,9 @@ pub struct StepReport {
     pub max_violation: f64,
     /// Heading shift of Remark 3 (`2 pi j`).
     pub heading_shift: f64,
+    /// Max-norm distance by which the measured state was moved onto X∩E before planning (0 when
+    /// it was within [`SET_TOL`]; at most [`ControllerSettings::state_tolerance`]).
+    pub projection: f64,
     /// Wall time of the step.
     pub solve_time: Duration,
     /// Whether `beta >= q/r` (Lemma 5 / Theorem 6).
@@ -217,6 +303,8 @@ pub struct Controller {
     helpers: Vec<SqpSolver>,
     constants: Constants,
     have_plan: bool,
+    /// Heading shift of Remark 3 of the frame `plan_x` is in.
+    plan_shift: f64,
     plan_u: Vec<Input>,
     plan_x: Vec<State>,
     cand_u: Vec<Input>,
@@ -230,6 +318,8 @@ pub struct Controller {
     guess_u: Vec<Input>,
     guess_x: Vec<State>,
     last: Option<StepReport>,
+    /// End of the time budget of the current step or solve ([`SqpSettings::time_budget`]).
+    deadline: Option<Instant>,
 }
 
 impl Controller {
@@ -250,6 +340,7 @@ impl Controller {
             helpers: Vec::new(),
             constants,
             have_plan: false,
+            plan_shift: 0.0,
             plan_u: vec![Input::zeros(); m],
             plan_x: vec![State::zeros(); m + 1],
             cand_u: vec![Input::zeros(); m],
@@ -261,6 +352,7 @@ impl Controller {
             guess_u: vec![Input::zeros(); m],
             guess_x: vec![State::zeros(); m + 1],
             last: None,
+            deadline: None,
             ocp,
         })
     }
@@ -310,9 +402,18 @@ impl Controller {
         }
     }
 
-    /// Validate a measured state and bring its heading into E (Remark 3). Returns the state in
-    /// the OCP frame and the shift `2 pi j` that was subtracted.
-    fn normalize(&self, name: &'static str, x: &State) -> Result<(State, f64)> {
+    /// Start the time budget of a step or solve at `start`: every SQP run of it stops at
+    /// `start + time_budget`.
+    fn start_budget(&mut self, start: Instant) {
+        self.deadline = self.settings.sqp.time_budget.map(|b| start + b);
+        self.solver.set_deadline(self.deadline);
+    }
+
+    /// Validate a measured state, bring its heading into E (Remark 3) and, if it lies outside
+    /// X∩E by more than [`SET_TOL`] but at most [`ControllerSettings::state_tolerance`], project
+    /// it onto X∩E. Returns the state in the OCP frame, the shift `2 pi j` that was subtracted
+    /// from its heading, and the max-norm distance of the projection.
+    fn normalize(&self, name: &'static str, x: &State) -> Result<(State, f64, f64)> {
         check_all_finite(name, x.as_slice())?;
         if x[2].abs() > MAX_STATE_HEADING {
             return Err(Error::InvalidArgument {
@@ -324,7 +425,9 @@ impl Controller {
                 ),
             });
         }
-        self.ocp.workspace().check_point(name, &x.xy(), SET_TOL)?;
+        let tol = self.settings.state_tolerance;
+        let ws = self.ocp.workspace();
+        ws.check_point(name, &x.xy(), tol)?;
         let c = self.ocp.target()[2];
         let mut shift = 0.0;
         // only headings outside E are shifted (a heading exactly at x3* ± pi stays as it is)
@@ -332,9 +435,22 @@ impl Controller {
             let j = ((x[2] - c) / (2.0 * PI)).round();
             shift = 2.0 * PI * j;
         }
-        let xs = State::new(x[0], x[1], x[2] - shift);
-        self.ocp.check_start(name, &xs, SET_TOL)?;
-        Ok((xs, shift))
+        let mut xs = State::new(x[0], x[1], x[2] - shift);
+        self.ocp.check_start(name, &xs, tol)?;
+        let mut projection: f64 = 0.0;
+        if ws.max_constraint(&xs.xy()) > SET_TOL {
+            let p = ws.nearest_point(&xs.xy());
+            projection = (p - xs.xy()).amax();
+            xs[0] = p[0];
+            xs[1] = p[1];
+        }
+        let dh = (xs[2] - c).abs() - PI;
+        if dh > SET_TOL {
+            // (14): the nearest heading of E
+            xs[2] = c + PI.copysign(xs[2] - c);
+            projection = projection.max(dh);
+        }
+        Ok((xs, shift, projection))
     }
 
     /// Cold solve of OCP (18) from `x0` (multistart). Does not change the warm start.
@@ -342,7 +458,8 @@ impl Controller {
     /// # Errors
     /// `x0` not finite, outside X, or (with heading normalization off) outside E.
     pub fn solve(&mut self, x0: &State) -> Result<Solution> {
-        let (xs, shift) = self.normalize("x0", x0)?;
+        self.start_budget(Instant::now());
+        let (xs, shift, _) = self.normalize("x0", x0)?;
         let mut sol = self.multistart(&xs)?;
         for x in sol.states.iter_mut() {
             x[2] += shift;
@@ -358,7 +475,7 @@ impl Controller {
         let ms = lemma2(ocp, x)?;
         let mut guesses = Vec::with_capacity(ms.len() * 4 + self.settings.multistart_perturbations);
         for m in &ms {
-            guesses.push(guess_24(x, n, m));
+            guesses.push(guess_24_unchecked(n, m));
             for &speed in &self.settings.multistart_speeds {
                 if let Some(g) = self.path_guess(x, m, speed) {
                     guesses.push(g);
@@ -533,10 +650,20 @@ impl Controller {
         // runs are independent and merged in guess order, so the result does not depend on the
         // number of threads
         let cap = self.settings.multistart_iterations;
-        let threads = self.settings.multistart_threads.min(guesses.len()).max(1);
+        let parallel = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let threads = self
+            .settings
+            .multistart_threads
+            .min(parallel)
+            .min(guesses.len())
+            .max(1);
+        let deadline = self.deadline;
         while self.helpers.len() + 1 < threads {
             self.helpers
                 .push(SqpSolver::new(&self.ocp, self.settings.sqp)?);
+        }
+        for h in &mut self.helpers {
+            h.set_deadline(deadline);
         }
         // thread t runs the guesses t, t + threads, ...: the helpers on spawned threads, the
         // controller's own solver on this one (with one thread nothing is spawned)
@@ -548,10 +675,12 @@ impl Controller {
                     .iter_mut()
                     .enumerate()
                     .map(|(h, s)| {
-                        scope.spawn(move || run_starts(s, ocp, x, guesses, h + 1, threads, cap))
+                        scope.spawn(move || {
+                            run_starts(s, ocp, x, guesses, h + 1, threads, cap, deadline)
+                        })
                     })
                     .collect();
-                let mut runs = run_starts(solver, ocp, x, guesses, 0, threads, cap);
+                let mut runs = run_starts(solver, ocp, x, guesses, 0, threads, cap, deadline);
                 for h in handles {
                     runs.extend(h.join().expect("a multistart thread panicked"));
                 }
@@ -590,18 +719,24 @@ impl Controller {
         // so far: the best itself may be an unfinished run, and it is then finished)
         unfinished.sort_by(|a, b| a.0.total_cmp(&b.0));
         for (cost, i, u, xs) in unfinished.iter().take(MULTISTART_CONTINUED) {
-            if best.as_ref().is_some_and(|(b, _, _, _)| *cost > b.cost) {
+            if past(deadline) || best.as_ref().is_some_and(|(b, _, _, _)| *cost > b.cost) {
                 break;
             }
             // the unfinished run that is the best so far: its converged continuation replaces it
             // even if a little more expensive (it is the same local solution, now feasible to
             // the SQP tolerance instead of only to the accept tolerance)
             let finishing_best = best_run == Some(*i);
-            let rep = self.solver.solve(x, u, Some(xs));
+            let rep = self.solver.run(
+                x,
+                u,
+                Some(xs),
+                self.settings.sqp.max_iterations,
+                WarmMultipliers::Zero,
+            );
             total_iterations += rep.iterations;
             let e = self
                 .ocp
-                .evaluate_into(x, self.solver.inputs(), &mut self.trial_x);
+                .rollout_eval(x, self.solver.inputs(), &mut self.trial_x);
             let refines_best = finishing_best
                 && rep.status == SqpStatus::Converged
                 && admissible(&e, tol)
@@ -626,13 +761,22 @@ impl Controller {
             let mut rng =
                 SplitMix64::new(self.settings.multistart_seed.rotate_left(7) ^ state_seed(x));
             for _ in 0..self.settings.multistart_polish {
+                if past(deadline) {
+                    break;
+                }
                 let mut g = base.clone();
                 rng.perturb(&mut g, s1, s2, turn);
-                let rep = self.solver.solve(x, &g, None);
+                let rep = self.solver.run(
+                    x,
+                    &g,
+                    None,
+                    self.settings.sqp.max_iterations,
+                    WarmMultipliers::Zero,
+                );
                 total_iterations += rep.iterations;
                 let e = self
                     .ocp
-                    .evaluate_into(x, self.solver.inputs(), &mut self.trial_x);
+                    .rollout_eval(x, self.solver.inputs(), &mut self.trial_x);
                 if better(&e, &best, tol) {
                     best = Some((e, self.solver.inputs().to_vec(), rep, false));
                 }
@@ -683,6 +827,39 @@ impl Controller {
         }
     }
 
+    /// The certified candidate of a warm step from `xs` (in the OCP frame) into
+    /// `cand_u`/`cand_x`: the previous plan shifted with the split of Theorem 6 and rolled out
+    /// from `xs`, if it is admissible (checked at every step: a measured state that differs from
+    /// the predicted one, or a plan that ends slightly off x*, can make it inadmissible);
+    /// otherwise, and at steps that are not nominal, the cheapest admissible of it and the
+    /// Lemma 2 guesses (24) from `xs`. Lemma 2 guarantees a guess for every `xs` in X∩E.
+    fn certified_candidate(&mut self, xs: &State, nominal: bool) -> Result<SequenceEval> {
+        let tol = self.settings.accept_tolerance;
+        self.shift_plan();
+        let shifted = self.ocp.rollout_eval(xs, &self.cand_u, &mut self.cand_x);
+        let mut best = admissible(&shifted, tol).then_some(shifted);
+        if nominal && best.is_some() {
+            return Ok(shifted);
+        }
+        let ms = lemma2(&self.ocp, xs)?;
+        for mv in &ms {
+            let g = guess_24_unchecked(self.ocp.horizon(), mv);
+            let e = self.ocp.rollout_eval(xs, &g, &mut self.trial_x);
+            if admissible(&e, tol) && best.is_none_or(|b| e.cost < b.cost) {
+                best = Some(e);
+                self.cand_u.copy_from_slice(&g);
+                self.cand_x.copy_from_slice(&self.trial_x);
+            }
+        }
+        best.ok_or_else(|| {
+            Error::NoAdmissibleInput(format!(
+                "no admissible Lemma 2 guess (24) from ({}, {}, {}) (numerical breakdown; \
+                 Lemma 2 guarantees one in X∩E)",
+                xs[0], xs[1], xs[2]
+            ))
+        })
+    }
+
     /// The feedback law (19): the first input of the (certified) optimal sequence at `x`.
     ///
     /// # Errors
@@ -697,20 +874,23 @@ impl Controller {
     /// As [`Controller::step`].
     pub fn step_report(&mut self, x: &State) -> Result<StepReport> {
         let start = Instant::now();
-        let (xs, shift) = self.normalize("x", x)?;
+        self.start_budget(start);
+        // a failed step leaves no report behind
+        self.last = None;
+        let (xs, shift, projection) = self.normalize("x", x)?;
         let tol = self.settings.accept_tolerance;
         let beta_ok = self.constants.beta_satisfies_theorem(self.ocp.spec().beta);
         // previous plan, expressed in the current heading frame
         let nominal = self.have_plan && {
-            let prev_shift = self.last.map(|l| l.heading_shift).unwrap_or(0.0);
             let mut pred = self.plan_x[1];
-            pred[2] += prev_shift - shift;
+            pred[2] += self.plan_shift - shift;
             (pred - xs).amax() <= self.settings.nominal_tolerance
         };
         if !self.have_plan {
             let sol = self.multistart(&xs)?;
             self.plan_u.copy_from_slice(&sol.inputs);
             self.plan_x.copy_from_slice(&sol.states);
+            self.plan_shift = shift;
             self.have_plan = true;
             let rep = StepReport {
                 input: sol.inputs[0],
@@ -721,30 +901,14 @@ impl Controller {
                 sqp: sol.sqp,
                 max_violation: sol.max_violation,
                 heading_shift: shift,
+                projection,
                 solve_time: start.elapsed(),
                 beta_satisfies_theorem: beta_ok,
             };
             self.last = Some(rep);
             return Ok(rep);
         }
-        // certified candidate
-        let cand = if nominal {
-            self.shift_plan();
-            self.ocp.evaluate_into(&xs, &self.cand_u, &mut self.cand_x)
-        } else {
-            let ms = lemma2(&self.ocp, &xs)?;
-            let mut best: Option<SequenceEval> = None;
-            for mv in &ms {
-                let g = guess_24(&xs, self.ocp.horizon(), mv);
-                let e = self.ocp.evaluate_into(&xs, &g, &mut self.trial_x);
-                if best.is_none_or(|b| e.cost < b.cost) {
-                    best = Some(e);
-                    self.cand_u.copy_from_slice(&g);
-                    self.cand_x.copy_from_slice(&self.trial_x);
-                }
-            }
-            best.ok_or_else(|| Error::NoAdmissibleInput("no Lemma 2 maneuver exists".into()))?
-        };
+        let cand = self.certified_candidate(&xs, nominal)?;
         // warm start: the candidate when nominal, otherwise the previous plan shifted by one
         let rep = if nominal {
             let predict = self.settings.warm_start_prediction && self.have_corr;
@@ -758,7 +922,7 @@ impl Controller {
                     *g += c;
                 }
             }
-            self.solver.solve_limited(
+            self.solver.run(
                 &xs,
                 &self.guess_u,
                 Some(&self.guess_x),
@@ -774,7 +938,7 @@ impl Controller {
             let mut warm = self.plan_u.clone();
             warm.rotate_left(1);
             warm[m - 1] = Input::zeros();
-            self.solver.solve_limited(
+            self.solver.run(
                 &xs,
                 &warm,
                 None,
@@ -784,7 +948,7 @@ impl Controller {
         };
         let e = self
             .ocp
-            .evaluate_into(&xs, self.solver.inputs(), &mut self.trial_x);
+            .rollout_eval(&xs, self.solver.inputs(), &mut self.trial_x);
         // the SQP result is applied when feasible and cheaper (or converged and not more expensive)
         let use_sqp = admissible(&e, tol)
             && (e.cost < cand.cost || (rep.status == SqpStatus::Converged && e.cost <= cand.cost));
@@ -807,6 +971,7 @@ impl Controller {
             self.plan_x.copy_from_slice(&self.cand_x);
             (StepPath::Fallback, cand.cost, cand.max_violation)
         };
+        self.plan_shift = shift;
         let report = StepReport {
             input: self.plan_u[0],
             value,
@@ -816,6 +981,7 @@ impl Controller {
             sqp: rep,
             max_violation: viol,
             heading_shift: shift,
+            projection,
             solve_time: start.elapsed(),
             beta_satisfies_theorem: beta_ok,
         };
@@ -843,11 +1009,22 @@ fn run_starts(
     first: usize,
     stride: usize,
     cap: usize,
+    deadline: Option<Instant>,
 ) -> Vec<(usize, Result<StartRun>)> {
     let mut out = Vec::with_capacity(guesses.len() / stride + 1);
     for i in (first..guesses.len()).step_by(stride) {
-        let run = ocp.evaluate(x, &guesses[i]).and_then(|(guess, _)| {
-            let report = solver.solve_limited(x, &guesses[i], None, cap, WarmMultipliers::Zero);
+        let run = ocp.evaluate(x, &guesses[i]).and_then(|(guess, states)| {
+            if past(deadline) {
+                // out of time: the guess stands for itself (it is a candidate anyway)
+                return Ok(StartRun {
+                    guess,
+                    report: SqpReport::not_run(guess.cost, guess.max_violation),
+                    result: guess,
+                    inputs: guesses[i].clone(),
+                    states,
+                });
+            }
+            let report = solver.run(x, &guesses[i], None, cap, WarmMultipliers::Zero);
             let (result, _) = ocp.evaluate(x, solver.inputs())?;
             Ok(StartRun {
                 guess,
@@ -860,6 +1037,11 @@ fn run_starts(
         out.push((i, run));
     }
     out
+}
+
+/// Whether `deadline` has passed.
+fn past(deadline: Option<Instant>) -> bool {
+    deadline.is_some_and(|d| Instant::now() >= d)
 }
 
 /// The motions of a Lemma 2 maneuver as `(is_rotation, amount)` (rad or m), consecutive steps of

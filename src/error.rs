@@ -27,6 +27,9 @@ pub enum Error {
     /// No admissible input exists (e.g. the state is outside the domain of attraction).
     #[error("no admissible input: {0}")]
     NoAdmissibleInput(String),
+    /// A long call was interrupted by its caller (see [`crate::simulate_with`]).
+    #[error("interrupted")]
+    Interrupted,
 }
 
 /// Result alias used throughout tmpc.

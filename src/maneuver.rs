@@ -282,8 +282,11 @@ impl Checker<'_> {
 ///
 /// Returns the `horizon + 4` inputs `(0, .., 0, û(t_N), .., û(t_{N+3}))` with the maneuver's
 /// inputs last. The zero inputs keep the robot at `x0`, so the sequence is feasible for (18) and
-/// reaches `x*` when `m` was computed from `x̃ = x0` (i.e. `m.states[0] == x0`); `x0` itself is
-/// not needed to build the sequence and is taken to make that contract explicit.
+/// reaches `x*` when `m` was computed from `x̃ = x0` (i.e. `m.states[0] == x0`).
+///
+/// # Errors
+/// `horizon` above [`crate::MAX_HORIZON`], or `x0` not the start of `m` (the guess would
+/// not reach `x*`).
 ///
 /// # Example
 /// ```
@@ -292,14 +295,33 @@ impl Checker<'_> {
 /// let d = TurnRateSet::new(0.75, 0.5).unwrap();
 /// let (x0, target) = (State::new(-1.5, 1.5, 1.0), State::new(1.5, 1.5, 0.0));
 /// let m = &maneuvers(&x0, &target, 0.5, &d, &c).unwrap()[0];
-/// let u = guess_24(&x0, 5, m);
+/// let u = guess_24(&x0, 5, m).unwrap();
 /// let xs = Discretization::new(0.5).unwrap().rollout(&x0, &u);
 /// assert_eq!(u.len(), 9);
 /// assert!((xs[9] - target).amax() < 1e-12);
 /// ```
-pub fn guess_24(x0: &State, horizon: usize, m: &Maneuver) -> Vec<Input> {
+pub fn guess_24(x0: &State, horizon: usize, m: &Maneuver) -> Result<Vec<Input>> {
+    if horizon > crate::ocp::MAX_HORIZON {
+        return Err(Error::InvalidArgument {
+            name: "horizon",
+            reason: format!("must be at most {}, got {horizon}", crate::ocp::MAX_HORIZON),
+        });
+    }
+    if *x0 != m.states[0] {
+        return Err(Error::InvalidArgument {
+            name: "x0",
+            reason: format!(
+                "the maneuver starts at ({}, {}, {}), not at x0 = ({}, {}, {})",
+                m.states[0][0], m.states[0][1], m.states[0][2], x0[0], x0[1], x0[2]
+            ),
+        });
+    }
+    Ok(guess_24_unchecked(horizon, m))
+}
+
+/// (24) without argument checks (the caller passes a valid horizon and the maneuver from x0).
+pub(crate) fn guess_24_unchecked(horizon: usize, m: &Maneuver) -> Vec<Input> {
     // (24): the zero inputs hold the robot at x0 = m.states[0]
-    let _ = x0;
     let mut u = vec![Input::zeros(); horizon];
     u.extend_from_slice(&m.inputs);
     u

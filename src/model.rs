@@ -8,7 +8,7 @@
 //! which is exact for every `u2` including 0 (limit (7)), and evaluate `sinc` by its Taylor series
 //! near 0 so that values and derivatives stay exact and smooth there.
 
-use crate::error::{check_all_finite, check_positive, Result};
+use crate::error::{check_all_finite, check_positive, Error, Result};
 use nalgebra::{Matrix2x5, Matrix3, Matrix3x2, Matrix3x5, Matrix5, Vector2, Vector3, Vector5};
 
 /// Robot state `x = (x1, x2, x3)`: position in the plane and heading (rad).
@@ -30,11 +30,19 @@ pub struct Robot {
     omega_max: f64,
 }
 
+/// Smallest top speed (m/s) and top turn rate (rad/s) of a [`Robot`].
+pub const MIN_ROBOT_RATE: f64 = 1e-9;
+/// Largest top speed (m/s) and top turn rate (rad/s) of a [`Robot`].
+pub const MAX_ROBOT_RATE: f64 = 1e9;
+
 impl Robot {
     /// Create a robot.
     ///
     /// # Errors
-    /// Any argument that is not finite and strictly positive.
+    /// Any argument that is not finite and strictly positive, or a robot whose top speed
+    /// `d omega_max / 2` (m/s) or top turn rate `d omega_max / b` (rad/s) lies outside
+    /// [`MIN_ROBOT_RATE`, `MAX_ROBOT_RATE`] (named `"wheel_diameter, omega_max"` or
+    /// `"track_width"`): the constants (21) and the costs would underflow or overflow.
     ///
     /// # Example
     /// ```
@@ -46,6 +54,27 @@ impl Robot {
         check_positive("wheel_diameter", wheel_diameter)?;
         check_positive("track_width", track_width)?;
         check_positive("omega_max", omega_max)?;
+        let rates = MIN_ROBOT_RATE..=MAX_ROBOT_RATE;
+        let speed = 0.5 * wheel_diameter * omega_max;
+        if !rates.contains(&speed) {
+            return Err(Error::InvalidArgument {
+                name: "wheel_diameter, omega_max",
+                reason: format!(
+                    "the top speed d omega_max / 2 = {speed:e} m/s lies outside \
+                     [{MIN_ROBOT_RATE:e}, {MAX_ROBOT_RATE:e}] (change the units)"
+                ),
+            });
+        }
+        let turn = wheel_diameter * omega_max / track_width;
+        if !rates.contains(&turn) {
+            return Err(Error::InvalidArgument {
+                name: "track_width",
+                reason: format!(
+                    "the top turn rate d omega_max / b = {turn:e} rad/s lies outside \
+                     [{MIN_ROBOT_RATE:e}, {MAX_ROBOT_RATE:e}]"
+                ),
+            });
+        }
         Ok(Self {
             wheel_diameter,
             track_width,

@@ -251,9 +251,37 @@ impl Ocp {
     }
 
     /// Cost and constraint violation of an input sequence of length `N + 4` applied from `x0`
-    /// (the states are obtained by rolling out the exact model). `states` receives the `N + 5`
-    /// states; it must have that length.
+    /// (the states are obtained by rolling out the exact model into `states`, which receives the
+    /// `N + 5` states). The inequality part covers the input sets, `g ∈ C` for every step and
+    /// `x_1 .. x_{N+4}` in X∩E: the last state is included, although the terminal equality
+    /// implies it up to its tolerance, so that a plan that ends slightly off a target on the
+    /// boundary of C is not admissible (its shift would leave C).
+    ///
+    /// # Errors
+    /// `inputs` not of length `N + 4`, `states` not of length `N + 5`, or non-finite entries.
     pub fn evaluate_into(
+        &self,
+        x0: &State,
+        inputs: &[Input],
+        states: &mut [State],
+    ) -> Result<SequenceEval> {
+        self.check_sequence(x0, inputs)?;
+        if states.len() != inputs.len() + 1 {
+            return Err(Error::InvalidArgument {
+                name: "states",
+                reason: format!(
+                    "need N + 5 = {} states, got {}",
+                    self.steps() + 1,
+                    states.len()
+                ),
+            });
+        }
+        Ok(self.rollout_eval(x0, inputs, states))
+    }
+
+    /// [`Ocp::evaluate_into`] without argument checks (hot path: the caller passes `N + 4`
+    /// finite inputs and `N + 5` states).
+    pub(crate) fn rollout_eval(
         &self,
         x0: &State,
         inputs: &[Input],
@@ -268,9 +296,7 @@ impl Ocp {
             cost += self.cost.value(&x, u, self.stage_kind(k));
             viol = viol.max(self.step_violation(k, &x, u));
             states[k + 1] = self.model.f(&x, u);
-            if k + 1 < inputs.len() {
-                viol = viol.max(self.state_violation(&states[k + 1]));
-            }
+            viol = viol.max(self.state_violation(&states[k + 1]));
         }
         let terminal = (states[inputs.len()] - self.spec.target).amax();
         if !cost.is_finite() {
@@ -286,11 +312,8 @@ impl Ocp {
         }
     }
 
-    /// Like [`Ocp::evaluate_into`], allocating the states.
-    ///
-    /// # Errors
-    /// Wrong sequence length or non-finite entries.
-    pub fn evaluate(&self, x0: &State, inputs: &[Input]) -> Result<(SequenceEval, Vec<State>)> {
+    /// Check a start state and an input sequence of length `N + 4` (finite entries).
+    fn check_sequence(&self, x0: &State, inputs: &[Input]) -> Result<()> {
         if inputs.len() != self.steps() {
             return Err(Error::InvalidArgument {
                 name: "inputs",
@@ -301,8 +324,17 @@ impl Ocp {
         for u in inputs {
             check_all_finite("inputs", u.as_slice())?;
         }
+        Ok(())
+    }
+
+    /// Like [`Ocp::evaluate_into`], allocating the states.
+    ///
+    /// # Errors
+    /// Wrong sequence length or non-finite entries.
+    pub fn evaluate(&self, x0: &State, inputs: &[Input]) -> Result<(SequenceEval, Vec<State>)> {
+        self.check_sequence(x0, inputs)?;
         let mut states = vec![State::zeros(); inputs.len() + 1];
-        let e = self.evaluate_into(x0, inputs, &mut states);
+        let e = self.rollout_eval(x0, inputs, &mut states);
         Ok((e, states))
     }
 }

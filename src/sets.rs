@@ -18,6 +18,12 @@ pub const SET_TOL: f64 = 1e-9;
 /// would approach the controller's absolute feasibility tolerances (1e-7).
 pub const MAX_COORDINATE: f64 = 1e6;
 
+/// Largest number of vertices of [`Workspace::polygon`] and of half-spaces of
+/// [`Workspace::from_halfspaces`]. Every side adds a constraint row per step and per point of
+/// (18) (the QP grows with it); a workspace with more sides is almost surely a sampled curve that
+/// should be simplified first.
+pub const MAX_SIDES: usize = 256;
+
 /// Relative size below which a polygon edge or turn counts as degenerate.
 const GEOMETRY_REL_TOL: f64 = 1e-12;
 
@@ -87,6 +93,12 @@ impl Workspace {
                 reason: format!("a polygon needs at least 3 vertices, got {n}"),
             });
         }
+        if n > MAX_SIDES {
+            return Err(Error::InvalidArgument {
+                name: "vertices",
+                reason: format!("at most {MAX_SIDES} vertices are supported, got {n}"),
+            });
+        }
         for v in vertices {
             check_all_finite("vertices", v.as_slice())?;
             for &c in v.iter() {
@@ -98,14 +110,14 @@ impl Workspace {
             .map(|v| v.amax())
             .fold(0.0_f64, f64::max)
             .max(1.0);
+        // the diagonal of the bounding box: within a factor sqrt(2) of the diameter, in O(n)
         let diam = {
-            let mut d = 0.0_f64;
-            for a in vertices {
-                for b in vertices {
-                    d = d.max((a - b).norm());
-                }
+            let (mut lo, mut hi) = (vertices[0], vertices[0]);
+            for v in vertices {
+                lo = lo.inf(v);
+                hi = hi.sup(v);
             }
-            d
+            (hi - lo).norm()
         };
         if diam <= GEOMETRY_REL_TOL * scale {
             return Err(Error::InvalidArgument {
@@ -194,6 +206,15 @@ impl Workspace {
                 name: "a",
                 reason: format!(
                     "a bounded polygon needs at least 3 half-spaces, got {}",
+                    a.len()
+                ),
+            });
+        }
+        if a.len() > MAX_SIDES {
+            return Err(Error::InvalidArgument {
+                name: "a",
+                reason: format!(
+                    "at most {MAX_SIDES} half-spaces are supported, got {}",
                     a.len()
                 ),
             });
@@ -317,6 +338,45 @@ impl Workspace {
     /// `p ∈ C` up to `tol`.
     pub fn contains(&self, p: &Vector2<f64>, tol: f64) -> bool {
         self.max_constraint(p) <= tol
+    }
+
+    /// The point of C nearest to `p` (Euclidean projection): `p` itself if it lies in C,
+    /// otherwise the nearest point of the boundary (on an edge or at a vertex). The result lies
+    /// in C up to rounding (`max_constraint` of a few ulps of the coordinates).
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::Vector2;
+    /// let c = tmpc::Workspace::rectangle(-2.0, 2.0, -2.0, 2.0).unwrap();
+    /// assert_eq!(c.nearest_point(&Vector2::new(0.5, 2.1)), Vector2::new(0.5, 2.0));
+    /// assert_eq!(c.nearest_point(&Vector2::new(3.0, 3.0)), Vector2::new(2.0, 2.0));
+    /// ```
+    pub fn nearest_point(&self, p: &Vector2<f64>) -> Vector2<f64> {
+        if self.max_constraint(p) <= 0.0 {
+            return *p;
+        }
+        let n = self.vertices.len();
+        let mut best = self.vertices[0];
+        let mut best_d = f64::INFINITY;
+        for i in 0..n {
+            let (a, b) = (self.vertices[i], self.vertices[(i + 1) % n]);
+            let e = b - a;
+            let t = ((p - a).dot(&e) / e.norm_squared()).clamp(0.0, 1.0);
+            // the vertices themselves exactly at the ends of the edge
+            let q = if t == 0.0 {
+                a
+            } else if t == 1.0 {
+                b
+            } else {
+                a + e * t
+            };
+            let d = (p - q).norm_squared();
+            if d < best_d {
+                best_d = d;
+                best = q;
+            }
+        }
+        best
     }
 
     /// Check a point for membership, with an error naming the argument.

@@ -2,7 +2,7 @@
 //! value decrease (25) and a dense continuous-time check of the constraints between samples.
 
 use crate::controller::{Controller, StepPath};
-use crate::error::{Error, Result};
+use crate::error::Error;
 use crate::model::{xi, Input, State};
 use std::time::Duration;
 
@@ -75,32 +75,138 @@ fn name_state(e: Error, k: usize) -> Error {
     }
 }
 
+/// Largest number of steps of one [`simulate`] call (a typo guard: `10^7` steps of the Section VI
+/// controller take about an hour; the loop's storage grows with the steps done, it is never
+/// reserved up front beyond [`RESERVED_STEPS`]).
+pub const MAX_SIMULATION_STEPS: usize = 10_000_000;
+
+/// Steps whose storage [`simulate`] reserves up front (it grows as needed beyond).
+pub const RESERVED_STEPS: usize = 4096;
+
+/// A closed loop that stopped early: the step that failed, why, and the loop up to there.
+///
+/// The partial loop holds the states `x_0 .. x_k` and the inputs `u_0 .. u_{k-1}` applied before
+/// step `k` failed (`values` has one entry per state whose step succeeded). Converts into
+/// [`Error`] (dropping the partial loop), so `?` works in functions returning [`crate::Result`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimulationError {
+    /// The step `k` that failed (0: `x0` itself was rejected).
+    pub step: usize,
+    /// Why it failed (a rejected state is named `x0` at step 0 and `x_k` later).
+    pub error: Error,
+    /// The loop up to the failed step.
+    pub partial: Box<ClosedLoop>,
+}
+
+impl std::fmt::Display for SimulationError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} (after {} steps)", self.error, self.step)
+    }
+}
+
+impl std::error::Error for SimulationError {
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        Some(&self.error)
+    }
+}
+
+impl From<SimulationError> for Error {
+    fn from(e: SimulationError) -> Self {
+        e.error
+    }
+}
+
 /// Simulate `steps` steps from `x0` (the controller's warm start is reset first).
 ///
 /// # Errors
-/// `x0` rejected by [`Controller::step`] (not finite, outside X, ...), named `x0`; a later
-/// state rejected (which the nominal loop never produces) is named `x_k`, with its step.
-pub fn simulate(ctrl: &mut Controller, x0: &State, steps: usize) -> Result<ClosedLoop> {
+/// `steps` above [`MAX_SIMULATION_STEPS`] (step 0, empty loop). A step that fails ends the loop:
+/// the [`SimulationError`] carries the loop up to there. `x0` rejected by [`Controller::step`]
+/// (not finite, outside X∩E beyond [`crate::ControllerSettings::state_tolerance`], ...) is named
+/// `x0`; a later state rejected (which the loop of the exact model never produces) is named
+/// `x_k`, with its step.
+pub fn simulate(
+    ctrl: &mut Controller,
+    x0: &State,
+    steps: usize,
+) -> std::result::Result<ClosedLoop, SimulationError> {
+    simulate_with(ctrl, x0, steps, &mut |_| false)
+}
+
+/// [`simulate`] with an interruption hook: `interrupt(k)` is called before step `k`; when it
+/// returns true the loop stops with [`Error::Interrupted`] and the steps done so far (the Python
+/// bindings use it to react to Ctrl-C during a long simulation).
+///
+/// # Errors
+/// As [`simulate`], plus [`Error::Interrupted`].
+pub fn simulate_with(
+    ctrl: &mut Controller,
+    x0: &State,
+    steps: usize,
+    interrupt: &mut dyn FnMut(usize) -> bool,
+) -> std::result::Result<ClosedLoop, SimulationError> {
     ctrl.reset();
-    let robot = ctrl.ocp().spec().robot;
-    let dt = ctrl.ocp().model().dt();
+    let reserve = steps.min(RESERVED_STEPS);
     let mut cl = ClosedLoop {
-        states: Vec::with_capacity(steps + 1),
-        inputs: Vec::with_capacity(steps),
-        values: Vec::with_capacity(steps + 1),
-        stage_costs: Vec::with_capacity(steps),
-        decrease_margins: Vec::with_capacity(steps),
-        wheel_speeds: Vec::with_capacity(steps),
-        paths: Vec::with_capacity(steps),
-        solve_times: Vec::with_capacity(steps),
+        states: Vec::with_capacity(reserve + 1),
+        inputs: Vec::with_capacity(reserve),
+        values: Vec::with_capacity(reserve + 1),
+        stage_costs: Vec::with_capacity(reserve),
+        decrease_margins: Vec::with_capacity(reserve),
+        wheel_speeds: Vec::with_capacity(reserve),
+        paths: Vec::with_capacity(reserve),
+        solve_times: Vec::with_capacity(reserve),
         max_violation: 0.0,
         predicted_inputs: Vec::new(),
         predicted_states: Vec::new(),
     };
-    let mut x = *x0;
-    cl.states.push(x);
+    cl.states.push(*x0);
+    if steps > MAX_SIMULATION_STEPS {
+        return Err(SimulationError {
+            step: 0,
+            error: Error::InvalidArgument {
+                name: "steps",
+                reason: format!("must be at most {MAX_SIMULATION_STEPS}, got {steps}"),
+            },
+            partial: Box::new(cl),
+        });
+    }
+    match run_loop(ctrl, &mut cl, steps, interrupt) {
+        Ok(()) => Ok(cl),
+        Err((step, error)) => {
+            finish_margins(&mut cl);
+            Err(SimulationError {
+                step,
+                error,
+                partial: Box::new(cl),
+            })
+        }
+    }
+}
+
+/// `V_N(x_k) - l(x_k, u_k) - V_N(x_{k+1})` for every step whose successor has a value.
+fn finish_margins(cl: &mut ClosedLoop) {
+    cl.decrease_margins.clear();
+    for k in 0..cl.inputs.len().min(cl.values.len().saturating_sub(1)) {
+        cl.decrease_margins
+            .push(cl.values[k] - cl.stage_costs[k] - cl.values[k + 1]);
+    }
+}
+
+/// The loop of [`simulate_with`]; on failure, the step and the error.
+fn run_loop(
+    ctrl: &mut Controller,
+    cl: &mut ClosedLoop,
+    steps: usize,
+    interrupt: &mut dyn FnMut(usize) -> bool,
+) -> std::result::Result<(), (usize, Error)> {
+    let robot = ctrl.ocp().spec().robot;
+    let dt = ctrl.ocp().model().dt();
+    let mut x = cl.states[0];
     for k in 0..=steps {
-        let rep = ctrl.step_report(&x).map_err(|e| name_state(e, k))?;
+        if interrupt(k) {
+            return Err((k, Error::Interrupted));
+        }
+        let rep = ctrl.step_report(&x).map_err(|e| (k, name_state(e, k)))?;
         cl.values.push(rep.value);
         if k == 0 {
             if let Some((u, s)) = ctrl.plan() {
@@ -116,11 +222,11 @@ pub fn simulate(ctrl: &mut Controller, x0: &State, steps: usize) -> Result<Close
         }
         let u = rep.input;
         let ocp = ctrl.ocp();
-        let l = ocp
-            .cost()
-            .l(&State::new(x[0], x[1], x[2] - rep.heading_shift), &u);
-        // dense check of the arc between x_k and x_{k+1}
+        // the state the controller planned from (projected onto X∩E if it was slightly outside),
+        // in the OCP's heading frame
         let xs = State::new(x[0], x[1], x[2] - rep.heading_shift);
+        let l = ocp.cost().l(&xs, &u);
+        // dense check of the arc between x_k and x_{k+1}
         let mut v = ocp
             .input_set()
             .violation(&u)
@@ -141,11 +247,8 @@ pub fn simulate(ctrl: &mut Controller, x0: &State, steps: usize) -> Result<Close
         cl.states.push(xn);
         x = xn;
     }
-    for k in 0..steps {
-        cl.decrease_margins
-            .push(cl.values[k] - cl.stage_costs[k] - cl.values[k + 1]);
-    }
-    Ok(cl)
+    finish_margins(cl);
+    Ok(())
 }
 
 #[cfg(test)]

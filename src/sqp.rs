@@ -132,10 +132,14 @@ impl SqpSettings {
     /// A non-positive or non-finite tolerance, weight or budget, or a zero iteration cap.
     pub fn validate(&self) -> crate::Result<()> {
         use crate::error::{check_positive, Error};
-        if self.max_iterations == 0 {
+        if !(1..=crate::controller::MAX_ITERATIONS).contains(&self.max_iterations) {
             return Err(Error::InvalidArgument {
                 name: "max_iterations",
-                reason: "must be >= 1".into(),
+                reason: format!(
+                    "must lie in [1, {}], got {}",
+                    crate::controller::MAX_ITERATIONS,
+                    self.max_iterations
+                ),
             });
         }
         if self.qp_max_iterations == 0 {
@@ -228,6 +232,23 @@ pub struct SqpReport {
     pub cost: f64,
     /// Wall time.
     pub solve_time: Duration,
+}
+
+impl SqpReport {
+    /// The report of a solve that was not run (out of time before it started), at a point of
+    /// the given cost and violation.
+    pub(crate) fn not_run(cost: f64, max_violation: f64) -> Self {
+        Self {
+            status: SqpStatus::TimeLimit,
+            iterations: 0,
+            qp_iterations: 0,
+            elastic_qps: 0,
+            kkt_residual: f64::INFINITY,
+            max_violation,
+            cost,
+            solve_time: Duration::ZERO,
+        }
+    }
 }
 
 /// Positions of the decision variables and constraint rows.
@@ -412,6 +433,8 @@ pub struct SqpSolver {
     /// shifted), added by [`WarmMultipliers::Predicted`].
     z_corr: Vec<f64>,
     have_z_corr: bool,
+    /// Wall-clock deadline of the current step (see [`SqpSolver::set_deadline`]).
+    deadline: Option<Instant>,
 }
 
 /// Sign/rows of D: `+u2 <= eta pi/dt`, `-u2 <= eta pi/dt`.
@@ -490,6 +513,7 @@ impl SqpSolver {
             aug_rows: Vec::with_capacity(rows),
             mu: 0.0,
             trace: std::env::var_os("TMPC_SQP_TRACE").is_some(),
+            deadline: None,
             z_shift: vec![0.0; rows],
             have_solved: false,
             z_corr: vec![0.0; rows],
@@ -679,15 +703,56 @@ impl SqpSolver {
     /// Solve OCP (18) from `x0`, starting at the guess `inputs` (length `N + 4`) and, if given,
     /// the multiple-shooting states `states` (length `N + 5`; otherwise the rollout is used).
     ///
-    /// The caller guarantees finite data of the right lengths (the controller checks them).
-    pub fn solve(&mut self, x0: &State, inputs: &[Input], states: Option<&[State]>) -> SqpReport {
-        self.solve_limited(
-            x0,
-            inputs,
-            states,
-            self.settings.max_iterations,
-            WarmMultipliers::Zero,
-        )
+    /// # Errors
+    /// Sequences of the wrong length or with non-finite entries. Not converging is a status of
+    /// the report, not an error.
+    pub fn solve(
+        &mut self,
+        x0: &State,
+        inputs: &[Input],
+        states: Option<&[State]>,
+    ) -> crate::Result<SqpReport> {
+        let cap = self.settings.max_iterations;
+        self.solve_limited(x0, inputs, states, cap, WarmMultipliers::Zero)
+    }
+
+    /// Check the arguments of a solve.
+    fn check_arguments(
+        &self,
+        x0: &State,
+        inputs: &[Input],
+        states: Option<&[State]>,
+    ) -> crate::Result<()> {
+        use crate::error::{check_all_finite, Error};
+        let m = self.lay.m;
+        if inputs.len() != m {
+            return Err(Error::InvalidArgument {
+                name: "inputs",
+                reason: format!("need N + 4 = {m} inputs, got {}", inputs.len()),
+            });
+        }
+        check_all_finite("x0", x0.as_slice())?;
+        for u in inputs {
+            check_all_finite("inputs", u.as_slice())?;
+        }
+        if let Some(xs) = states {
+            if xs.len() != m + 1 {
+                return Err(Error::InvalidArgument {
+                    name: "states",
+                    reason: format!("need N + 5 = {} states, got {}", m + 1, xs.len()),
+                });
+            }
+            for x in xs {
+                check_all_finite("states", x.as_slice())?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Stop every solve at `deadline` (besides [`SqpSettings::time_budget`]); the controller
+    /// sets it so that its budget bounds a whole step.
+    pub(crate) fn set_deadline(&mut self, deadline: Option<Instant>) {
+        self.deadline = deadline;
     }
 
     /// Shift the multipliers of the last solve by one stage (as the inputs are shifted by the
@@ -721,7 +786,23 @@ impl SqpSolver {
     /// [`SqpSolver::solve`] with an iteration cap that overrides
     /// [`SqpSettings::max_iterations`] for this call (if smaller), and the initial multipliers
     /// (for a warm start from a shifted sequence; without a previous solve they are zero).
+    ///
+    /// # Errors
+    /// As [`SqpSolver::solve`].
     pub fn solve_limited(
+        &mut self,
+        x0: &State,
+        inputs: &[Input],
+        states: Option<&[State]>,
+        max_iterations: usize,
+        multipliers: WarmMultipliers,
+    ) -> crate::Result<SqpReport> {
+        self.check_arguments(x0, inputs, states)?;
+        Ok(self.run(x0, inputs, states, max_iterations, multipliers))
+    }
+
+    /// [`SqpSolver::solve_limited`] without argument checks (the controller's data is checked).
+    pub(crate) fn run(
         &mut self,
         x0: &State,
         inputs: &[Input],
@@ -806,11 +887,13 @@ impl SqpSolver {
                 report.status = SqpStatus::IterationLimit;
                 break;
             }
-            if let Some(budget) = self.settings.time_budget {
-                if start.elapsed() >= budget {
-                    report.status = SqpStatus::TimeLimit;
-                    break;
-                }
+            let over_budget = self
+                .settings
+                .time_budget
+                .is_some_and(|b| start.elapsed() >= b);
+            if over_budget || self.deadline.is_some_and(|d| Instant::now() >= d) {
+                report.status = SqpStatus::TimeLimit;
+                break;
             }
             // QP subproblem
             self.fill_qp(exact && have_multipliers);

@@ -360,7 +360,10 @@ fn rs_controller_state() {
     invalid(c.step(&State::new(f64::NAN, 0.0, 0.0)), "x");
     outside(c.step(&State::new(2.5, 0.0, 0.0)), "x");
     outside(c.solve(&State::new(0.0, -3.0, 0.0)), "x0");
-    outside(simulate(&mut c, &State::new(0.0, 2.1, 0.0), 3), "x0");
+    outside(
+        simulate(&mut c, &State::new(0.0, 2.1, 0.0), 3).map_err(Error::from),
+        "x0",
+    );
     let strict = ControllerSettings {
         normalize_heading: false,
         ..Default::default()

@@ -202,7 +202,12 @@ fn bad_states_are_errors() {
             Err(Error::InvalidArgument { name: "x", .. })
         ));
     }
-    let outside = State::new(2.0 + 10.0 * SET_TOL, 0.0, 0.0);
+    // beyond SET_TOL but within state_tolerance: projected onto C, not an error
+    let r = c
+        .step_report(&State::new(2.0 + 10.0 * SET_TOL, 0.0, 0.0))
+        .unwrap();
+    assert!((r.projection - 10.0 * SET_TOL).abs() < 1e-15);
+    let outside = State::new(2.0 + 10.0 * c.settings().state_tolerance, 0.0, 0.0);
     assert!(matches!(
         c.step(&outside),
         Err(Error::OutsideSet { name: "x", .. })

@@ -89,6 +89,8 @@ fn is_documented(e: &Error) -> bool {
             !name.is_empty() && !reason.is_empty()
         }
         Error::NoAdmissibleInput(m) => !m.is_empty(),
+        // only a caller's interruption hook produces it
+        Error::Interrupted => false,
     }
 }
 
@@ -383,7 +385,7 @@ proptest! {
                 for m in &ms {
                     prop_assert!(m.inputs.iter().all(|u| u.iter().all(|v| v.is_finite())));
                     prop_assert!(m.inputs.iter().all(|u| d.contains(u, 1e-9 * d.max_turn_rate())));
-                    let g = guess_24(&xs, n, m);
+                    let g = guess_24(&xs, n, m).unwrap();
                     prop_assert_eq!(g.len(), n + 4);
                 }
             }
@@ -514,7 +516,11 @@ proptest! {
                 }
                 prop_assert!(cl.max_violation <= 1e-9);
             }
-            Err(e) => prop_assert!(is_documented(&e)),
+            Err(e) => {
+                // the partial loop holds the steps done before the failure
+                prop_assert_eq!(e.partial.states.len(), e.step + 1);
+                prop_assert!(is_documented(&e.error));
+            }
         }
     }
 }

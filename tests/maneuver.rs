@@ -396,7 +396,7 @@ fn guess_24_has_n_plus_4_inputs_and_reaches_the_target() {
         );
         for m in maneuvers(&x0, &target, dt, &d, &c).unwrap() {
             for n in [0usize, 1, 5, 20] {
-                let u = guess_24(&x0, n, &m);
+                let u = guess_24(&x0, n, &m).unwrap();
                 assert_eq!(u.len(), n + 4);
                 assert!(u[..n].iter().all(|ui| ui.amax() == 0.0));
                 assert_eq!(&u[n..], &m.inputs[..]);

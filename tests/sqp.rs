@@ -105,14 +105,16 @@ fn start_at_target_gives_zero_solution() {
     let ocp = Ocp::new(OcpSpec::paper(2)).unwrap();
     let mut s = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
     let x0 = *ocp.target();
-    let r = s.solve(&x0, &vec![Input::zeros(); ocp.steps()], None);
+    let r = s
+        .solve(&x0, &vec![Input::zeros(); ocp.steps()], None)
+        .unwrap();
     assert_eq!(r.status, SqpStatus::Converged);
     assert!(r.cost == 0.0 && r.iterations <= 1, "{r:?}");
     // from a perturbed guess the linearization at rest is degenerate (the unicycle is not
     // linearly controllable there), but the iterates still decrease the cost towards zero
     let guess = vec![Input::new(0.01, -0.02); ocp.steps()];
     let (e0, _) = ocp.evaluate(&x0, &guess).unwrap();
-    let r = s.solve(&x0, &guess, None);
+    let r = s.solve(&x0, &guess, None).unwrap();
     assert!(r.cost < 1e-6 * e0.cost && r.max_violation < 1e-8, "{r:?}");
 }
 
@@ -132,7 +134,7 @@ fn section_vi_solutions_satisfy_kkt_independently() {
             .unwrap();
             let mut solved = 0;
             for m in &ms {
-                let r = s.solve(&x0, &guess_24(&x0, n, m), None);
+                let r = s.solve(&x0, &guess_24(&x0, n, m).unwrap(), None).unwrap();
                 if r.status != SqpStatus::Converged {
                     continue;
                 }
@@ -169,7 +171,9 @@ fn infeasible_linearization_uses_the_elastic_qp() {
     let ocp = Ocp::new(OcpSpec::paper(1)).unwrap();
     let mut s = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
     let x0 = State::new(-1.0, 0.0, FRAC_PI_2);
-    let r = s.solve(&x0, &vec![Input::zeros(); ocp.steps()], None);
+    let r = s
+        .solve(&x0, &vec![Input::zeros(); ocp.steps()], None)
+        .unwrap();
     assert!(r.elastic_qps >= 1, "{r:?}");
     // Clarabel's certificate is never used as a step: the result is either converged and
     // feasible or reported as not converged

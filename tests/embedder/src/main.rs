@@ -48,9 +48,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         failed |= allocations != 0 || qps < 10;
     }
     if failed {
-        return Err("a warm step allocated (or solved no QP): the embedder does not get the \
+        return Err(
+            "a warm step allocated (or solved no QP): the embedder does not get the \
                     patched Clarabel"
-            .into());
+                .into(),
+        );
     }
     Ok(())
 }

@@ -2,20 +2,52 @@
 //!
 //! * [`Controller::solve`] is a cold solve of OCP (18): a multistart from every Lemma 2 variant
 //!   of the guess (24) and from guesses that already travel along each maneuver's path during
-//!   the first `N` steps at the wheel-speed limit (full and half speed); the best feasible
+//!   the first `N` steps at the wheel-speed limit (full and half speed); the best admissible
 //!   result wins.
-//! * [`Controller::step`] returns `mu(x) = u*_0`. If the measured state is the one predicted at
-//!   the previous step (within [`ControllerSettings::nominal_tolerance`]), the *candidate* is the
-//!   previous sequence shifted by one step with the split of the proof of Theorem 6 (if `u_N ∉ U`
-//!   it is replaced by `alpha u_N`, `(1 - alpha) u_N` with `alpha u_N ∈ ∂U`), which is feasible
-//!   by construction. Otherwise the candidate is the cheapest Lemma 2 guess (24) from the
-//!   measured state. The SQP is warm-started from the candidate; its result is applied only if
-//!   its rollout with the exact model is feasible (within [`ControllerSettings::accept_tolerance`])
-//!   and not more expensive than the candidate, otherwise the candidate is applied. So an
-//!   admissible input is returned for every state in X∩E, and at nominal steps
+//! * [`Controller::step`] returns `mu(x) = u*_0`. The *certified candidate* is the previous
+//!   sequence shifted by one step with the split of the proof of Theorem 6 (if `u_N ∉ U` it is
+//!   replaced by `alpha u_N`, `(1 - alpha) u_N` with `alpha u_N ∈ ∂U`), rolled out from the
+//!   measured state, if that is admissible; otherwise, and whenever the measured state is not
+//!   the predicted one (within [`ControllerSettings::nominal_tolerance`]), the cheapest
+//!   admissible of it and the Lemma 2 guesses (24) from the measured state, one of which always
+//!   exists (Lemma 2). The SQP is warm-started from the candidate; its result is applied only
+//!   if it is admissible and not more expensive than the candidate, otherwise the candidate is
+//!   applied. So an admissible input is returned for every state in X∩E, and at nominal steps
 //!   `V(x_{k+1}) <= cost(candidate)`.
 //! * Remark 3: a heading outside E is brought into E by a shift of `2 pi j` (the robot's pose is
 //!   the same); reported in [`StepReport::heading_shift`]. Can be turned off.
+//!
+//! # Tolerances: the chain
+//! Every applied sequence is *admissible*: rolled out with the exact model from the state the
+//! controller plans from, its inputs lie in U∩D (D only for the four terminal steps), every
+//! `g(x_k, u_k)` and every state `x_1 .. x_{N+4}` lies in X∩E, all to [`SET_TOL`] (1e-9, in
+//! metres, radians or the units of the input constraint), and `|x_{N+4} - x*|∞ <=`
+//! [`ControllerSettings::accept_tolerance`] (1e-7). The links:
+//! 1. *Between samples*: `x_k`, `x_{k+1}` and `g` lie within `SET_TOL` of C, so the triangle of
+//!    Lemma 1, and with it the arc, lies in the convex set `{p : a_i.p <= b_i + SET_TOL}`.
+//! 2. *The next state* is the plan's `x_1`, within `SET_TOL` of X∩E; a measured state within
+//!    `SET_TOL` is used as it is, so the loop of the exact model is always accepted.
+//! 3. *The continuation*: the shifted plan's states are the old plan's `x_2 .. x_{N+4}` (and
+//!    points on its arcs for the split of Theorem 6); because `x_{N+4}` itself is checked
+//!    against X∩E, a plan that ends slightly off a target on an edge or at a vertex of C is
+//!    never applied, and the shift stays within `SET_TOL`. The shift is checked again anyway.
+//! 4. *Guess (24) always exists*: the robot stays at the measured state (within `SET_TOL`) and
+//!    a Lemma 2 maneuver, checked to `SET_TOL`, ends at x* up to rounding; the target must lie in
+//!    C to [`crate::TARGET_TOL`] = `SET_TOL / 2`, which leaves the other half for that rounding.
+//! 5. *Measured states slightly outside*: further than `SET_TOL` but at most
+//!    [`ControllerSettings::state_tolerance`] (1e-6) outside X∩E, the state is projected onto
+//!    X∩E ([`crate::Workspace::nearest_point`]; with Remark 3 off the heading is clamped to
+//!    `x3* ± pi`) and the plan starts there ([`StepReport::projection`]); the robot's true arc
+//!    is that plan's arc moved by at most the projection. Further out, `step` is an error
+//!    naming `x`.
+//! 6. *Nominal steps* (measured within `nominal_tolerance` = 1e-8 of the predicted state) try
+//!    the shift first; `nominal_tolerance <= accept_tolerance` is enforced, since a shift rolled
+//!    out from a state `d` away misses x* by about `d`.
+//!
+//! [`ControllerSettings::validate`] rejects settings that would open the chain:
+//! `accept_tolerance` outside `[sqp.feasibility_tolerance,` [`MAX_ACCEPT_TOLERANCE`]`]`,
+//! `nominal_tolerance > accept_tolerance`, `state_tolerance` outside `[SET_TOL,`
+//! [`MAX_STATE_TOLERANCE`]`]`.
 
 use crate::error::{check_all_finite, Error, Result};
 use crate::maneuver::{guess_24_unchecked, maneuvers, Maneuver};
@@ -1149,4 +1181,22 @@ fn lemma2(ocp: &Ocp, x: &State) -> Result<Vec<Maneuver>> {
         ocp.turn_rate_set(),
         ocp.workspace(),
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cold_solve_uses_at_most_as_many_threads_as_the_machine_runs() {
+        let settings = ControllerSettings {
+            multistart_threads: MAX_MULTISTART_THREADS,
+            ..Default::default()
+        };
+        let mut c = Controller::new(OcpSpec::paper(1), settings).unwrap();
+        c.solve(&State::new(-1.5, 1.5, 1.0)).unwrap();
+        let parallel = std::thread::available_parallelism().map_or(1, |n| n.get());
+        // one solver per extra thread: 63 requested helpers would be 63 SQP workspaces
+        assert!(c.helpers.len() < parallel.max(2), "{} helpers", c.helpers.len());
+    }
 }

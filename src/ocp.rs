@@ -5,7 +5,7 @@
 use crate::cost::{StageCost, StageKind};
 use crate::error::{check_all_finite, check_positive, Error, Result};
 use crate::model::{Discretization, Input, Robot, State};
-use crate::sets::{aux_point_unchecked, HeadingSet, InputSet, TurnRateSet, Workspace, SET_TOL};
+use crate::sets::{aux_point_unchecked, HeadingSet, InputSet, TurnRateSet, Workspace, TARGET_TOL};
 use nalgebra::{Matrix2, Matrix3, Vector2};
 
 /// Largest horizon accepted (the QP grows linearly with it; beyond this it is a typo).
@@ -58,6 +58,27 @@ impl OcpSpec {
             beta: 10.0,
         }
     }
+
+    /// The second setup of the studies (not from the paper; the peer comparison and the
+    /// multistart check use it with `N = 3`): wheel diameter `d = 0.15` m, track width
+    /// `b = 0.3` m, `omega_max = 8` rad/s, `dt = 0.3` s, `eta = 0.6`, the convex pentagon with
+    /// vertices `(-3, -1), (1, -1), (1.5, 0.8), (0, 2), (-3, 1.5)`, target
+    /// `x* = (0.5, 0.5, pi/4)`, `Q = diag(1, 2, 0.3)`, `R = diag(1, 0.2)`, `beta = 20`.
+    pub fn pentagon(horizon: usize) -> Self {
+        let v = [(-3.0, -1.0), (1.0, -1.0), (1.5, 0.8), (0.0, 2.0), (-3.0, 1.5)]
+            .map(|(x, y)| Vector2::new(x, y));
+        Self {
+            robot: Robot::new(0.15, 0.3, 8.0).expect("valid robot"),
+            workspace: Workspace::polygon(&v).expect("valid pentagon"),
+            target: State::new(0.5, 0.5, 0.25 * std::f64::consts::PI),
+            dt: 0.3,
+            horizon,
+            eta: 0.6,
+            q: Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 2.0, 0.3)),
+            r: Matrix2::from_diagonal(&Vector2::new(1.0, 0.2)),
+            beta: 20.0,
+        }
+    }
 }
 
 /// A validated OCP (18) with its sets and costs.
@@ -89,6 +110,7 @@ impl Ocp {
     ///
     /// # Errors
     /// Bad parameters (see [`OcpSpec`]), horizon 0 or above [`MAX_HORIZON`], a target outside X
+    /// (its position outside C by more than [`crate::TARGET_TOL`])
     /// or with a heading above [`MAX_TARGET_HEADING`] in magnitude, and weights, `beta` and `dt`
     /// whose stage costs could exceed [`MAX_STAGE_COST`] (named `"Q, R, beta, dt"`).
     pub fn new(spec: OcpSpec) -> Result<Self> {
@@ -116,7 +138,7 @@ impl Ocp {
         let e_set = HeadingSet::new(spec.target[2])?;
         let cost = StageCost::new(spec.q, spec.r, spec.dt, spec.beta, spec.target)?;
         spec.workspace
-            .check_point("target", &spec.target.xy(), SET_TOL)?;
+            .check_point("target", &spec.target.xy(), TARGET_TOL)?;
         // Overflow guard: a bound on l_phi over X∩E and over the inputs a Lemma 2 maneuver can
         // use (drives up to diam/dt, turns up to eta pi/dt) must be representable.
         let diam = spec

@@ -87,7 +87,13 @@ pub struct SqpSettings {
     /// It sits above the accuracy floor of the QP steps at `qp_tolerance = 1e-10` (converged
     /// iterates show 3e-10 to 7e-10).
     pub feasibility_tolerance: f64,
-    /// Optional wall-time budget for one solve.
+    /// Optional wall-time budget. It bounds one solve of [`SqpSolver::solve`], and a whole
+    /// [`crate::Controller::step`] or [`crate::Controller::solve`], cold multistart included:
+    /// every SQP run of the step stops when the step's budget is used up, and the best
+    /// admissible sequence so far (at worst the certified candidate or guess (24)) is applied.
+    /// The budget is checked before every SQP iteration, so a step can overrun it by one
+    /// iteration (one evaluation and one QP) plus the rollouts of the candidates. Must be at
+    /// least 1 ns.
     pub time_budget: Option<Duration>,
     /// Hessian approximation.
     pub hessian: HessianMode,

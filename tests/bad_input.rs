@@ -5,9 +5,9 @@ use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use std::f64::consts::PI;
 use std::time::Duration;
 use tmpc::{
-    aux_point, constants, maneuvers, simulate, xi, xi_derivatives, Controller, ControllerSettings,
-    Discretization, Error, HeadingSet, Input, Ocp, OcpSpec, Robot, SqpSettings, StageCost,
-    StageKind, State, TurnRateSet, Workspace, MAX_HORIZON,
+    aux_point, constants, guess_24, maneuvers, simulate, xi, xi_derivatives, Controller,
+    ControllerSettings, Discretization, Error, HeadingSet, Input, Ocp, OcpSpec, Robot, SqpSettings,
+    SqpSolver, StageCost, StageKind, State, TurnRateSet, Workspace, MAX_HORIZON,
 };
 
 fn invalid<T: std::fmt::Debug>(r: Result<T, Error>, want: &str) {
@@ -45,6 +45,103 @@ fn rs_robot() {
     invalid(Robot::new(f64::NAN, 0.1, 5.0), "wheel_diameter");
     invalid(Robot::new(0.1, 0.1, f64::INFINITY), "omega_max");
     invalid(Robot::new(0.0, 0.1, 5.0), "wheel_diameter");
+}
+
+fn rs_robot_rates() {
+    // d omega_max overflowing or underflowing: named by the robot's parameters, not by R
+    invalid(Robot::new(1e300, 0.1, 1e300), "wheel_diameter, omega_max");
+    invalid(Robot::new(1e-300, 0.1, 1e-300), "wheel_diameter, omega_max");
+    invalid(Robot::new(0.1, 1e-300, 5.0), "track_width");
+    invalid(Robot::new(0.1, 1e300, 5.0), "track_width");
+}
+
+fn rs_sides() {
+    let n = tmpc::MAX_SIDES + 1;
+    let ring: Vec<Vector2<f64>> = (0..n)
+        .map(|i| {
+            let a = 2.0 * PI * i as f64 / n as f64;
+            Vector2::new(a.cos(), a.sin())
+        })
+        .collect();
+    invalid(Workspace::polygon(&ring), "vertices");
+    let b = vec![1.0; n];
+    invalid(Workspace::from_halfspaces(&ring, &b), "a");
+    // the largest accepted size is quick
+    let ok = &ring[..tmpc::MAX_SIDES];
+    let t = std::time::Instant::now();
+    Workspace::polygon(ok).unwrap();
+    Workspace::from_halfspaces(ok, &b[..tmpc::MAX_SIDES]).unwrap();
+    assert!(t.elapsed() < Duration::from_secs(2), "{:?}", t.elapsed());
+}
+
+fn rs_evaluate_into() {
+    let ocp = Ocp::new(OcpSpec::paper(1)).unwrap();
+    let mut few = vec![State::zeros(); 3];
+    invalid(
+        ocp.evaluate_into(&State::zeros(), &[Input::zeros(); 5], &mut few),
+        "states",
+    );
+    let mut states = vec![State::zeros(); 6];
+    invalid(
+        ocp.evaluate_into(&State::zeros(), &[Input::zeros(); 7], &mut states),
+        "inputs",
+    );
+    invalid(
+        ocp.evaluate_into(
+            &State::new(f64::NAN, 0.0, 0.0),
+            &[Input::zeros(); 5],
+            &mut states,
+        ),
+        "x0",
+    );
+    assert!(ocp
+        .evaluate_into(&State::zeros(), &[Input::zeros(); 5], &mut states)
+        .is_ok());
+}
+
+fn rs_sqp_solve() {
+    let ocp = Ocp::new(OcpSpec::paper(1)).unwrap();
+    let mut s = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+    let x0 = State::new(0.0, 0.0, 0.0);
+    invalid(s.solve(&x0, &[Input::zeros(); 2], None), "inputs");
+    invalid(s.solve(&x0, &[Input::zeros(); 6], None), "inputs");
+    invalid(
+        s.solve(&x0, &[Input::zeros(); 5], Some(&[State::zeros(); 2])),
+        "states",
+    );
+    invalid(
+        s.solve(&State::new(f64::NAN, 0.0, 0.0), &[Input::zeros(); 5], None),
+        "x0",
+    );
+    invalid(
+        s.solve_limited(
+            &x0,
+            &[Input::new(0.0, f64::INFINITY); 5],
+            None,
+            3,
+            tmpc::WarmMultipliers::Zero,
+        ),
+        "inputs",
+    );
+}
+
+fn rs_guess_24() {
+    let d = TurnRateSet::new(0.75, 0.5).unwrap();
+    let x0 = State::new(-1.0, 0.0, 0.0);
+    let m = &maneuvers(&x0, &State::new(1.5, 1.5, 0.0), 0.5, &d, &box2()).unwrap()[0];
+    invalid(guess_24(&x0, usize::MAX, m), "horizon");
+    invalid(guess_24(&x0, 1 << 40, m), "horizon");
+    invalid(guess_24(&State::new(0.0, 0.0, 0.0), 3, m), "x0");
+    assert_eq!(guess_24(&x0, 3, m).unwrap().len(), 7);
+}
+
+fn rs_simulate_steps() {
+    let mut c = Controller::new(OcpSpec::paper(1), ControllerSettings::default()).unwrap();
+    for steps in [tmpc::MAX_SIMULATION_STEPS + 1, 1 << 62, usize::MAX] {
+        let e = simulate(&mut c, &State::zeros(), steps).unwrap_err();
+        assert_eq!(e.step, 0);
+        invalid(Err::<(), _>(e.error), "steps");
+    }
 }
 
 fn rs_rectangle() {
@@ -340,6 +437,62 @@ fn rs_controller_settings() {
         .map(|_| ()),
         "multistart_speeds",
     );
+    // settings that would open the tolerance chain, and absurd multistart sizes
+    let cases: [(ControllerSettings, &str); 7] = [
+        (
+            ControllerSettings {
+                nominal_tolerance: 1.0,
+                ..ok
+            },
+            "nominal_tolerance",
+        ),
+        (
+            ControllerSettings {
+                accept_tolerance: 1.0,
+                ..ok
+            },
+            "accept_tolerance",
+        ),
+        (
+            ControllerSettings {
+                accept_tolerance: 1e-12,
+                nominal_tolerance: 1e-13,
+                ..ok
+            },
+            "accept_tolerance",
+        ),
+        (
+            ControllerSettings {
+                state_tolerance: 1e-12,
+                ..ok
+            },
+            "state_tolerance",
+        ),
+        (
+            ControllerSettings {
+                state_tolerance: 0.1,
+                ..ok
+            },
+            "state_tolerance",
+        ),
+        (
+            ControllerSettings {
+                multistart_perturbations: 1 << 40,
+                ..ok
+            },
+            "multistart_perturbations",
+        ),
+        (
+            ControllerSettings {
+                multistart_polish: 1 << 40,
+                ..ok
+            },
+            "multistart_polish",
+        ),
+    ];
+    for (settings, name) in cases {
+        invalid(Controller::new(spec.clone(), settings).map(|_| ()), name);
+    }
     for threads in [0, tmpc::MAX_MULTISTART_THREADS + 1] {
         invalid(
             Controller::new(
@@ -404,6 +557,12 @@ type Case = (&'static str, fn());
 
 const CASES: &[Case] = &[
     ("rs-robot", rs_robot),
+    ("rs-robot-rates", rs_robot_rates),
+    ("rs-sides", rs_sides),
+    ("rs-evaluate-into", rs_evaluate_into),
+    ("rs-sqp-solve", rs_sqp_solve),
+    ("rs-guess-24", rs_guess_24),
+    ("rs-simulate-steps", rs_simulate_steps),
     ("rs-rectangle", rs_rectangle),
     ("rs-polygon", rs_polygon),
     ("rs-halfspaces", rs_halfspaces),

@@ -288,3 +288,18 @@ fn the_time_budget_bounds_a_cold_step() {
     let u: Input = rep.input;
     assert!(c.ocp().input_set().contains(&u, SET_TOL));
 }
+
+#[test]
+fn the_target_may_lie_on_c_to_half_of_set_tol() {
+    let inside = State::new(0.5, 2.0 + 0.4 * SET_TOL, 1.0);
+    let mut c = Controller::new(spec(inside, 1, 10.0), ControllerSettings::default()).unwrap();
+    let cl = simulate(&mut c, &State::new(-1.0, 1.9, 0.0), 60).expect("no failure");
+    assert!(cl.max_violation <= SET_TOL);
+    assert!((cl.states[60] - inside).amax() < 1e-3);
+    let outside = State::new(0.5, 2.0 + 0.6 * SET_TOL, 1.0);
+    let e = tmpc::Ocp::new(spec(outside, 1, 10.0)).unwrap_err();
+    assert!(
+        matches!(e, Error::OutsideSet { name: "target", .. }),
+        "{e:?}"
+    );
+}

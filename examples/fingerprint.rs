@@ -44,7 +44,13 @@ fn main() {
         State::new(1.5, -1.5, 0.0),
     ];
     for n in [1, 5] {
-        run(&format!("paper N={n}"), OcpSpec::paper(n), &paper, 60, &mut h);
+        run(
+            &format!("paper N={n}"),
+            OcpSpec::paper(n),
+            &paper,
+            60,
+            &mut h,
+        );
     }
     // seeded starts in the pentagon's X∩E (a fixed linear congruential sequence)
     let spec = OcpSpec::pentagon(3);

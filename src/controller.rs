@@ -54,7 +54,7 @@ use crate::maneuver::{guess_24_unchecked, maneuvers, Maneuver};
 use crate::model::{Input, State};
 use crate::ocp::{Ocp, OcpSpec, SequenceEval};
 use crate::sets::SET_TOL;
-use crate::sqp::{SqpReport, SqpSettings, SqpSolver, SqpStatus, WarmMultipliers};
+use crate::sqp::{SqpReport, SqpSettings, SqpSolver, SqpStatus, WarmMultipliers, MAX_ITERATIONS};
 use crate::theory::{constants, Constants};
 use std::f64::consts::PI;
 use std::time::{Duration, Instant};
@@ -243,10 +243,6 @@ pub const MAX_STATE_TOLERANCE: f64 = 1e-3;
 /// Largest [`ControllerSettings::multistart_perturbations`] and
 /// [`ControllerSettings::multistart_polish`] (each is one SQP solve of a cold step).
 pub const MAX_MULTISTART_STARTS: usize = 1000;
-
-/// Largest iteration cap of [`ControllerSettings`] (`multistart_iterations`,
-/// `warm_max_iterations`); [`SqpSettings::max_iterations`] has the same bound.
-pub const MAX_ITERATIONS: usize = 100_000;
 
 /// Which sequence a step applied.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -1197,6 +1193,10 @@ mod tests {
         c.solve(&State::new(-1.5, 1.5, 1.0)).unwrap();
         let parallel = std::thread::available_parallelism().map_or(1, |n| n.get());
         // one solver per extra thread: 63 requested helpers would be 63 SQP workspaces
-        assert!(c.helpers.len() < parallel.max(2), "{} helpers", c.helpers.len());
+        assert!(
+            c.helpers.len() < parallel.max(2),
+            "{} helpers",
+            c.helpers.len()
+        );
     }
 }

@@ -65,8 +65,14 @@ impl OcpSpec {
     /// vertices `(-3, -1), (1, -1), (1.5, 0.8), (0, 2), (-3, 1.5)`, target
     /// `x* = (0.5, 0.5, pi/4)`, `Q = diag(1, 2, 0.3)`, `R = diag(1, 0.2)`, `beta = 20`.
     pub fn pentagon(horizon: usize) -> Self {
-        let v = [(-3.0, -1.0), (1.0, -1.0), (1.5, 0.8), (0.0, 2.0), (-3.0, 1.5)]
-            .map(|(x, y)| Vector2::new(x, y));
+        let v = [
+            (-3.0, -1.0),
+            (1.0, -1.0),
+            (1.5, 0.8),
+            (0.0, 2.0),
+            (-3.0, 1.5),
+        ]
+        .map(|(x, y)| Vector2::new(x, y));
         Self {
             robot: Robot::new(0.15, 0.3, 8.0).expect("valid robot"),
             workspace: Workspace::polygon(&v).expect("valid pentagon"),

@@ -66,6 +66,10 @@ pub const MERIT_ROUNDOFF: f64 = 1e-14;
 /// A QP multiplier above this fraction of the largest one marks its row as predicted active.
 pub const ACTIVE_MULTIPLIER_REL: f64 = 1e-6;
 
+/// Largest iteration cap ([`SqpSettings::max_iterations`], and the caps of
+/// [`crate::ControllerSettings`]: `multistart_iterations`, `warm_max_iterations`).
+pub const MAX_ITERATIONS: usize = 100_000;
+
 /// How many times the augmentation weight `mu` is raised (x100) before falling back.
 pub const AUGMENTATION_ATTEMPTS: usize = 3;
 
@@ -138,13 +142,12 @@ impl SqpSettings {
     /// A non-positive or non-finite tolerance, weight or budget, or a zero iteration cap.
     pub fn validate(&self) -> crate::Result<()> {
         use crate::error::{check_positive, Error};
-        if !(1..=crate::controller::MAX_ITERATIONS).contains(&self.max_iterations) {
+        if !(1..=MAX_ITERATIONS).contains(&self.max_iterations) {
             return Err(Error::InvalidArgument {
                 name: "max_iterations",
                 reason: format!(
                     "must lie in [1, {}], got {}",
-                    crate::controller::MAX_ITERATIONS,
-                    self.max_iterations
+                    MAX_ITERATIONS, self.max_iterations
                 ),
             });
         }

@@ -1095,7 +1095,7 @@ fn segments(m: &Maneuver, dt: f64) -> Vec<(bool, f64)> {
 
 /// Relative size of the random perturbations of the multistart (fraction of the largest
 /// speed and turn rate of U∩D).
-pub const MULTISTART_NOISE: f64 = 0.5;
+pub(crate) const MULTISTART_NOISE: f64 = 0.5;
 
 /// A multistart candidate: rollout evaluation, inputs, SQP report, whether it is a guess.
 type Candidate = (SequenceEval, Vec<Input>, SqpReport, bool);
@@ -1113,12 +1113,12 @@ fn admissible(e: &SequenceEval, tol: f64) -> bool {
 }
 
 /// Unfinished multistart runs whose (multiple-shooting) violation is below this are continued.
-pub const UNFINISHED_MAX_VIOLATION: f64 = 1e-2;
+pub(crate) const UNFINISHED_MAX_VIOLATION: f64 = 1e-2;
 /// Relative cost increase allowed when the converged continuation of an unfinished best run
 /// replaces it (the value accuracy the SQP tolerances are chosen for).
-pub const CONTINUATION_COST_SLACK: f64 = 1e-8;
+pub(crate) const CONTINUATION_COST_SLACK: f64 = 1e-8;
 /// How many unfinished multistart runs are continued to full convergence.
-pub const MULTISTART_CONTINUED: usize = 3;
+pub(crate) const MULTISTART_CONTINUED: usize = 3;
 
 /// Largest heading magnitude (rad) of a measured state that Remark 3 reduces into E; at 1e9 rad
 /// the spacing of f64 is 1.2e-7 rad, beyond it the reduced heading loses accuracy.
@@ -1132,7 +1132,7 @@ fn state_seed(x: &State) -> u64 {
 }
 
 /// Relative size of the perturbations of the polishing phase of the multistart.
-pub const MULTISTART_POLISH_NOISE: f64 = 0.05;
+pub(crate) const MULTISTART_POLISH_NOISE: f64 = 0.05;
 
 /// SplitMix64 (Steele, Lea, Flood 2014): a small, seedable generator for the multistart
 /// perturbations, so the crate needs no random-number dependency.

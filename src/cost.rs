@@ -11,10 +11,10 @@ use crate::model::{xi_derivatives, Input, State};
 use nalgebra::{Matrix2, Matrix3, Matrix5, Vector5};
 
 /// Number of Gauss–Legendre nodes of the stage-cost quadrature.
-pub const QUADRATURE_NODES: usize = 10;
+pub(crate) const QUADRATURE_NODES: usize = 10;
 
 /// Gauss–Legendre nodes and weights on `[-1, 1]` (Newton's method on the Legendre polynomial).
-pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
+pub(crate) fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
     let mut nodes = vec![0.0; n];
     let mut weights = vec![0.0; n];
     for i in 0..n {

@@ -9,8 +9,20 @@
 //! keeps every applied input admissible (the value decrease (25) is guaranteed at nominal steps
 //! when `beta >= q/r`, Lemma 5, and is checked along every simulated loop otherwise).
 //!
-//! Variables of one step are ordered `(x1, x2, x3, u1, u2)`: position, heading, forward speed,
-//! turn rate.
+//! Variables of one step are ordered `(x1, x2, x3, u1, u2)`: position (m), heading (rad, from the
+//! x1 axis), forward speed (m/s), turn rate (rad/s).
+//!
+//! The public API is what this page lists; the modules themselves are private. Building an
+//! [`OcpSpec`] by hand needs nalgebra's `Matrix3`/`Matrix2`: use the re-exported [`nalgebra`]
+//! (`tmpc::nalgebra::Matrix3`), so an embedder needs no second copy of it.
+//!
+//! ```
+//! use tmpc::{Controller, ControllerSettings, OcpSpec, State};
+//! let mut ctrl = Controller::new(OcpSpec::paper(1), ControllerSettings::default())?;
+//! let u = ctrl.step(&State::new(1.5, -1.5, 0.0))?;
+//! assert!(ctrl.ocp().input_set().contains(&u, tmpc::SET_TOL));
+//! # Ok::<(), tmpc::Error>(())
+//! ```
 #![warn(missing_docs)]
 
 mod controller;
@@ -27,13 +39,26 @@ mod theory;
 #[cfg(feature = "python")]
 mod python;
 
-pub use controller::*;
-pub use cost::*;
-pub use error::*;
-pub use maneuver::*;
-pub use model::*;
-pub use ocp::*;
-pub use sets::*;
-pub use simulation::*;
-pub use sqp::*;
-pub use theory::*;
+pub use nalgebra;
+
+pub use controller::{
+    Controller, ControllerSettings, Solution, StepPath, StepReport, MAX_ACCEPT_TOLERANCE,
+    MAX_MULTISTART_STARTS, MAX_MULTISTART_THREADS, MAX_STATE_HEADING, MAX_STATE_TOLERANCE,
+};
+pub use cost::{CostEval, StageCost, StageKind};
+pub use error::{Error, Result};
+pub use maneuver::{guess_24, maneuvers, Direction, Maneuver, Split, TERMINAL_TOL};
+pub use model::{xi, Discretization, Input, Robot, State, MAX_ROBOT_RATE, MIN_ROBOT_RATE};
+pub use ocp::{Ocp, OcpSpec, SequenceEval, MAX_HORIZON, MAX_STAGE_COST, MAX_TARGET_HEADING};
+pub use sets::{
+    aux_point, HeadingSet, InputSet, TurnRateSet, Workspace, MAX_COORDINATE, MAX_SIDES, SET_TOL,
+    TARGET_TOL,
+};
+pub use simulation::{
+    simulate, simulate_with, ClosedLoop, SimulationError, DENSE_SAMPLES_PER_STEP,
+    MAX_SIMULATION_STEPS,
+};
+pub use sqp::{
+    HessianMode, SqpReport, SqpSettings, SqpSolver, SqpStatus, WarmMultipliers, MAX_ITERATIONS,
+};
+pub use theory::{constants, Constants};

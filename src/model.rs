@@ -112,7 +112,7 @@ impl Robot {
 }
 
 /// `sinc(a) = sin(a)/a` (1 at 0) and its first two derivatives.
-pub fn sinc_d2(a: f64) -> (f64, f64, f64) {
+pub(crate) fn sinc_d2(a: f64) -> (f64, f64, f64) {
     if a.abs() < SINC_SERIES_BELOW {
         // sinc(a) = sum_k c_k a^(2k) with c_k = (-1)^k / (2k+1)!, differentiated term by term.
         let a2 = a * a;
@@ -140,7 +140,7 @@ pub fn sinc_d2(a: f64) -> (f64, f64, f64) {
 /// `tanc(a) = tan(a)/a` (1 at 0) and its first two derivatives, for |a| < pi/2.
 ///
 /// Computed as `sinc(a) / cos(a)`, which is free of cancellation at every `a`.
-pub fn tanc_d2(a: f64) -> (f64, f64, f64) {
+pub(crate) fn tanc_d2(a: f64) -> (f64, f64, f64) {
     let (s, s1, s2) = sinc_d2(a);
     let (sn, cs) = a.sin_cos();
     let sec = 1.0 / cs;
@@ -230,7 +230,7 @@ pub fn xi(t: f64, x: &State, u: &Input) -> State {
 
 /// First- and second-order derivatives of `xi(t, ., .)` with respect to `z = (x, u)`.
 #[derive(Debug, Clone, Copy)]
-pub struct XiDerivatives {
+pub(crate) struct XiDerivatives {
     /// `xi(t, x, u)`.
     pub value: State,
     /// 3x5 Jacobian with respect to `(x1, x2, x3, u1, u2)`.
@@ -240,7 +240,7 @@ pub struct XiDerivatives {
 }
 
 /// `xi(t, x, u)` with its Jacobian and, if `with_hessian`, the Hessians of its components.
-pub fn xi_derivatives(t: f64, x: &State, u: &Input, with_hessian: bool) -> XiDerivatives {
+pub(crate) fn xi_derivatives(t: f64, x: &State, u: &Input, with_hessian: bool) -> XiDerivatives {
     let p = polar_offset(x, u, t, 0.5 * t, 0.5 * t, Profile::Sinc, with_hessian);
     let mut jac = Matrix3x5::zeros();
     jac.fixed_view_mut::<2, 5>(0, 0).copy_from(&p.jac);
@@ -312,36 +312,4 @@ pub(crate) fn check_input(name: &'static str, u: &Input) -> Result<()> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn sinc_series_matches_closed_form_at_the_switch() {
-        for &a in &[0.49, 0.4999999, -0.4999] {
-            let (s, s1, s2) = sinc_d2(a);
-            let (sn, cs) = f64::sin_cos(a);
-            assert!((s - sn / a).abs() < 1e-15);
-            assert!((s1 - (a * cs - sn) / (a * a)).abs() < 1e-14);
-            assert!((s2 - ((2.0 - a * a) * sn - 2.0 * a * cs) / (a * a * a)).abs() < 1e-13);
-        }
-        assert_eq!(sinc_d2(0.0), (1.0, 0.0, -1.0 / 3.0));
-    }
-
-    #[test]
-    fn sinc_derivatives_match_finite_differences() {
-        for &a in &[1e-9, 1e-4, 0.3, 0.5, 0.7, 1.5, 2.9, -1.2] {
-            let h = 1e-6;
-            let (_, s1, s2) = sinc_d2(a);
-            let fd1 = (sinc_d2(a + h).0 - sinc_d2(a - h).0) / (2.0 * h);
-            let fd2 = (sinc_d2(a + h).1 - sinc_d2(a - h).1) / (2.0 * h);
-            assert!((s1 - fd1).abs() < 1e-9, "a={a}");
-            assert!((s2 - fd2).abs() < 1e-9, "a={a}");
-            let (_, t1, t2) = tanc_d2(a.clamp(-1.4, 1.4));
-            let b = a.clamp(-1.4, 1.4);
-            let fd1 = (tanc_d2(b + h).0 - tanc_d2(b - h).0) / (2.0 * h);
-            let fd2 = (tanc_d2(b + h).1 - tanc_d2(b - h).1) / (2.0 * h);
-            assert!((t1 - fd1).abs() < 1e-7 * (1.0 + t1.abs()), "b={b}");
-            assert!((t2 - fd2).abs() < 1e-7 * (1.0 + t2.abs()), "b={b}");
-        }
-    }
-}
+mod tests;

@@ -599,7 +599,7 @@ pub(crate) fn aux_point_unchecked(dt: f64, x: &State, u: &Input) -> Vector2<f64>
 /// No argument checks (hot path): the caller guarantees finite data and `|dt u2 / 2| < pi/2`
 /// (true for every `u ∈ D`); outside that domain the values are meaningless. See
 /// [`aux_point`] for the checked version.
-pub fn aux_point_derivatives(
+pub(crate) fn aux_point_derivatives(
     dt: f64,
     x: &State,
     u: &Input,

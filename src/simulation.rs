@@ -77,11 +77,11 @@ fn name_state(e: Error, k: usize) -> Error {
 
 /// Largest number of steps of one [`simulate`] call (a typo guard: `10^7` steps of the Section VI
 /// controller take about an hour; the loop's storage grows with the steps done, it is never
-/// reserved up front beyond [`RESERVED_STEPS`]).
+/// reserved up front beyond the first 4096 steps).
 pub const MAX_SIMULATION_STEPS: usize = 10_000_000;
 
 /// Steps whose storage [`simulate`] reserves up front (it grows as needed beyond).
-pub const RESERVED_STEPS: usize = 4096;
+pub(crate) const RESERVED_STEPS: usize = 4096;
 
 /// A closed loop that stopped early: the step that failed, why, and the loop up to there.
 ///

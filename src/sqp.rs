@@ -42,7 +42,7 @@ use std::f64::consts::PI;
 use std::time::{Duration, Instant};
 
 /// Relative floor for the eigenvalues of the projected exact Hessian blocks.
-pub const HESSIAN_EIG_FLOOR: f64 = 1e-8;
+pub(crate) const HESSIAN_EIG_FLOOR: f64 = 1e-8;
 
 /// How the QP Hessian is formed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -54,24 +54,24 @@ pub enum HessianMode {
     /// Exact Hessian of the Lagrangian plus the penalty `mu/2 ||C d + c||^2` of the linearized
     /// dynamics rows. On the QP's feasible set the penalty vanishes, so the QP step is the exact
     /// Newton–SQP step whenever the penalized Hessian is positive definite (checked by a banded
-    /// Cholesky factorization, with `mu` raised up to [`AUGMENTATION_ATTEMPTS`] times); otherwise
+    /// Cholesky factorization, with `mu` raised up to 3 times); otherwise
     /// the iteration falls back to the blockwise projection.
     ExactAugmented,
 }
 
 /// Relative rounding noise of the merit function tolerated by the Armijo test (without it, a
 /// step that only repairs a constraint violation of ~1e-9 at a converged point is rejected).
-pub const MERIT_ROUNDOFF: f64 = 1e-14;
+pub(crate) const MERIT_ROUNDOFF: f64 = 1e-14;
 
 /// A QP multiplier above this fraction of the largest one marks its row as predicted active.
-pub const ACTIVE_MULTIPLIER_REL: f64 = 1e-6;
+pub(crate) const ACTIVE_MULTIPLIER_REL: f64 = 1e-6;
 
 /// Largest iteration cap ([`SqpSettings::max_iterations`], and the caps of
 /// [`crate::ControllerSettings`]: `multistart_iterations`, `warm_max_iterations`).
 pub const MAX_ITERATIONS: usize = 100_000;
 
 /// How many times the augmentation weight `mu` is raised (x100) before falling back.
-pub const AUGMENTATION_ATTEMPTS: usize = 3;
+pub(crate) const AUGMENTATION_ATTEMPTS: usize = 3;
 
 /// Half-bandwidth of the QP Hessian in the interleaved variable order (stage block plus the
 /// coupling of `(x_k, u_k)` with `x_{k+1}` through the dynamics penalty).

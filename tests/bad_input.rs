@@ -5,9 +5,9 @@ use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use std::f64::consts::PI;
 use std::time::Duration;
 use tmpc::{
-    aux_point, constants, guess_24, maneuvers, simulate, xi, xi_derivatives, Controller,
-    ControllerSettings, Discretization, Error, HeadingSet, Input, Ocp, OcpSpec, Robot, SqpSettings,
-    SqpSolver, StageCost, StageKind, State, TurnRateSet, Workspace, MAX_HORIZON,
+    aux_point, constants, guess_24, maneuvers, simulate, xi, Controller, ControllerSettings,
+    Discretization, Error, HeadingSet, Input, Ocp, OcpSpec, Robot, SqpSettings, SqpSolver,
+    StageCost, StageKind, State, TurnRateSet, Workspace, MAX_HORIZON,
 };
 
 fn invalid<T: std::fmt::Debug>(r: Result<T, Error>, want: &str) {
@@ -542,7 +542,7 @@ fn rs_no_result() {
         let x = State::new(a, 0.0, a);
         let u = Input::new(a, a);
         let _ = xi(a, &x, &u);
-        let _ = xi_derivatives(1.0, &x, &u, true);
+        let _ = Discretization::new(0.5).unwrap().f_jacobians(&x, &u);
         let _ = Discretization::new(0.5).unwrap().f(&x, &u);
         let _ = Robot::new(0.1, 3.0, 5.0).unwrap().wheel_speeds(&u);
         let c = StageCost::new(q(), r(), 0.5, 10.0, State::zeros()).unwrap();

@@ -12,10 +12,9 @@ use proptest::prelude::*;
 use std::f64::consts::PI;
 use std::time::{Duration, Instant};
 use tmpc::{
-    aux_point, aux_point_derivatives, constants, guess_24, maneuvers, simulate, sinc_d2, tanc_d2,
-    xi, xi_derivatives, Controller, ControllerSettings, Discretization, Error, HeadingSet, Input,
-    InputSet, Ocp, OcpSpec, Robot, SqpSettings, StageCost, StageKind, State, TurnRateSet,
-    Workspace, MAX_HORIZON,
+    aux_point, constants, guess_24, maneuvers, simulate, xi, Controller, ControllerSettings,
+    Discretization, Error, HeadingSet, Input, InputSet, Ocp, OcpSpec, Robot, SqpSettings,
+    StageCost, StageKind, State, TurnRateSet, Workspace, MAX_HORIZON,
 };
 
 /// Cases per property: `TMPC_FUZZ_CASES` (default 64).
@@ -274,18 +273,10 @@ proptest! {
         let us = Input::new(u.0, u.1);
         // no Result: IEEE arithmetic; finite for moderate arguments
         let v = xi(t, &xs, &us);
-        let dv = xi_derivatives(t, &xs, &us, true);
-        let s = sinc_d2(t);
-        let ta = tanc_d2(t);
+        // (the derivative kernels are crate-internal: their property is a unit test of `model`)
         let all = [t, x.0, x.1, x.2, u.0, u.1];
         if moderate(&all, 1e3) {
             prop_assert!(v.iter().all(|c| c.is_finite()), "xi = {v:?}");
-            prop_assert!(dv.jac.iter().chain(dv.hess[0].iter()).chain(dv.hess[1].iter())
-                .all(|c| c.is_finite()));
-            prop_assert!(s.0.is_finite() && s.1.is_finite() && s.2.is_finite());
-        }
-        if t.is_finite() && t.abs() < 1.5 {
-            prop_assert!(ta.0.is_finite() && ta.1.is_finite() && ta.2.is_finite());
         }
         match Discretization::new(dt) {
             Ok(m) => {
@@ -308,8 +299,6 @@ proptest! {
                 prop_assert!((0.5 * dt * us[1]).abs() < 0.5 * PI);
                 if moderate(&all, 1e3) && dt <= 1e3 && (0.5 * dt * us[1]).abs() < 1.5 {
                     prop_assert!(g.iter().all(|c| c.is_finite()), "g = {g:?}");
-                    let (gd, _, _) = aux_point_derivatives(dt, &xs, &us, true);
-                    prop_assert!(gd.iter().all(|c| c.is_finite()));
                 }
             }
             Err(e) => prop_assert!(is_documented(&e)),

@@ -1,15 +1,15 @@
 //! The exact discretization (6)/(7) against numerical integration of (1), its derivatives
 //! against finite differences, Lemma 1 (the triangle), Lemma 4 (time scaling), the wheel speeds
-//! (2), and argument checking of the model and set constructors.
+//! (2), and argument checking of the model and set constructors. Unit tests (they reach the
+//! crate-internal kernels `xi_derivatives`, `aux_point_derivatives`, `sinc_d2`, `tanc_d2`).
 
+use crate::model::{sinc_d2, tanc_d2, xi, xi_derivatives, Discretization, Input, Robot, State};
+use crate::sets::{aux_point, aux_point_derivatives, HeadingSet, InputSet, TurnRateSet, Workspace};
+use crate::Error;
 use nalgebra::{Matrix2x5, Matrix3x5, Matrix5, Vector2};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
-use tmpc::{
-    aux_point, aux_point_derivatives, xi, xi_derivatives, Discretization, Error, HeadingSet, Input,
-    InputSet, Robot, State, TurnRateSet, Workspace,
-};
 
 /// Classical RK4 on (1), `x' = (u1 cos x3, u1 sin x3, u2)`, with `n` steps over `[0, t]` and
 /// compensated (Kahan) accumulation of the state.
@@ -537,4 +537,87 @@ fn rollout_applies_f_step_by_step() {
         assert_eq!(xs[k + 1], model.f(&xs[k], &us[k]));
     }
     assert_eq!(model.rollout(&x0, &[]), vec![x0]);
+}
+
+/// Arbitrary f64 for the kernels: special values, powers of ten, ordinary values.
+fn wild() -> impl proptest::strategy::Strategy<Value = f64> {
+    use proptest::prelude::*;
+    prop_oneof![
+        3 => -10.0..10.0f64,
+        1 => prop_oneof![
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(f64::NEG_INFINITY),
+            Just(0.0),
+            Just(-0.0),
+            Just(f64::MAX),
+            Just(f64::MIN_POSITIVE),
+            Just(5e-324),
+            Just(1e16),
+        ],
+        1 => any::<f64>(),
+    ]
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::test_runner::Config {
+        cases: std::env::var("TMPC_FUZZ_CASES").ok().and_then(|s| s.parse().ok()).unwrap_or(64),
+        failure_persistence: None,
+        ..Default::default()
+    })]
+
+    /// The kernels never panic (IEEE arithmetic) and are finite for moderate arguments.
+    #[test]
+    fn kernels_never_panic_and_are_finite_for_moderate_arguments(
+        t in wild(), x in (wild(), wild(), wild()), u in (wild(), wild()), dt in wild(),
+    ) {
+        let xs = State::new(x.0, x.1, x.2);
+        let us = Input::new(u.0, u.1);
+        let dv = xi_derivatives(t, &xs, &us, true);
+        let s = sinc_d2(t);
+        let ta = tanc_d2(t);
+        let moderate = [t, x.0, x.1, x.2, u.0, u.1, dt].iter().all(|v| v.is_finite() && v.abs() <= 1e3);
+        if moderate {
+            proptest::prop_assert!(dv.jac.iter().chain(dv.hess[0].iter()).chain(dv.hess[1].iter())
+                .all(|c| c.is_finite()));
+            proptest::prop_assert!(s.0.is_finite() && s.1.is_finite() && s.2.is_finite());
+            if (0.5 * dt * us[1]).abs() < 1.5 {
+                let (gd, gj, _) = aux_point_derivatives(dt, &xs, &us, true);
+                proptest::prop_assert!(gd.iter().chain(gj.iter()).all(|c| c.is_finite()));
+            }
+        }
+        if t.is_finite() && t.abs() < 1.5 {
+            proptest::prop_assert!(ta.0.is_finite() && ta.1.is_finite() && ta.2.is_finite());
+        }
+    }
+}
+
+#[test]
+fn sinc_series_matches_closed_form_at_the_switch() {
+    for &a in &[0.49, 0.4999999, -0.4999] {
+        let (s, s1, s2) = sinc_d2(a);
+        let (sn, cs) = f64::sin_cos(a);
+        assert!((s - sn / a).abs() < 1e-15);
+        assert!((s1 - (a * cs - sn) / (a * a)).abs() < 1e-14);
+        assert!((s2 - ((2.0 - a * a) * sn - 2.0 * a * cs) / (a * a * a)).abs() < 1e-13);
+    }
+    assert_eq!(sinc_d2(0.0), (1.0, 0.0, -1.0 / 3.0));
+}
+
+#[test]
+fn sinc_derivatives_match_finite_differences() {
+    for &a in &[1e-9, 1e-4, 0.3, 0.5, 0.7, 1.5, 2.9, -1.2] {
+        let h = 1e-6;
+        let (_, s1, s2) = sinc_d2(a);
+        let fd1 = (sinc_d2(a + h).0 - sinc_d2(a - h).0) / (2.0 * h);
+        let fd2 = (sinc_d2(a + h).1 - sinc_d2(a - h).1) / (2.0 * h);
+        assert!((s1 - fd1).abs() < 1e-9, "a={a}");
+        assert!((s2 - fd2).abs() < 1e-9, "a={a}");
+        let (_, t1, t2) = tanc_d2(a.clamp(-1.4, 1.4));
+        let b = a.clamp(-1.4, 1.4);
+        let fd1 = (tanc_d2(b + h).0 - tanc_d2(b - h).0) / (2.0 * h);
+        let fd2 = (tanc_d2(b + h).1 - tanc_d2(b - h).1) / (2.0 * h);
+        assert!((t1 - fd1).abs() < 1e-7 * (1.0 + t1.abs()), "b={b}");
+        assert!((t2 - fd2).abs() < 1e-7 * (1.0 + t2.abs()), "b={b}");
+    }
 }

@@ -686,6 +686,7 @@ impl Controller {
             .min(guesses.len())
             .max(1);
         let deadline = self.deadline;
+        let limits = RunLimits { cap, deadline };
         while self.helpers.len() + 1 < threads {
             self.helpers
                 .push(SqpSolver::new(&self.ocp, self.settings.sqp)?);
@@ -703,12 +704,10 @@ impl Controller {
                     .iter_mut()
                     .enumerate()
                     .map(|(h, s)| {
-                        scope.spawn(move || {
-                            run_starts(s, ocp, x, guesses, h + 1, threads, cap, deadline)
-                        })
+                        scope.spawn(move || run_starts(s, ocp, x, guesses, h + 1, threads, limits))
                     })
                     .collect();
-                let mut runs = run_starts(solver, ocp, x, guesses, 0, threads, cap, deadline);
+                let mut runs = run_starts(solver, ocp, x, guesses, 0, threads, limits);
                 for h in handles {
                     runs.extend(h.join().expect("a multistart thread panicked"));
                 }
@@ -1036,9 +1035,9 @@ fn run_starts(
     guesses: &[Vec<Input>],
     first: usize,
     stride: usize,
-    cap: usize,
-    deadline: Option<Instant>,
+    limits: RunLimits,
 ) -> Vec<(usize, Result<StartRun>)> {
+    let RunLimits { cap, deadline } = limits;
     let mut out = Vec::with_capacity(guesses.len() / stride + 1);
     for i in (first..guesses.len()).step_by(stride) {
         let run = ocp.evaluate(x, &guesses[i]).and_then(|(guess, states)| {
@@ -1065,6 +1064,13 @@ fn run_starts(
         out.push((i, run));
     }
     out
+}
+
+/// Iteration cap and deadline of the phase-1 multistart runs.
+#[derive(Debug, Clone, Copy)]
+struct RunLimits {
+    cap: usize,
+    deadline: Option<Instant>,
 }
 
 /// Whether `deadline` has passed.

@@ -5,7 +5,10 @@
 use crate::cost::{StageCost, StageKind};
 use crate::error::{check_all_finite, check_positive, Error, Result};
 use crate::model::{Discretization, Input, Robot, State};
-use crate::sets::{aux_point_unchecked, HeadingSet, InputSet, TurnRateSet, Workspace, TARGET_TOL};
+use crate::sets::{
+    aux_point_defined, aux_point_unchecked, HeadingSet, InputSet, TurnRateSet, Workspace,
+    TARGET_TOL,
+};
 use nalgebra::{Matrix2, Matrix3, Vector2};
 
 /// Largest horizon accepted (the QP grows linearly with it; beyond this it is a typo).
@@ -260,7 +263,7 @@ impl Ocp {
         if k < self.spec.horizon {
             v = v.max(self.u_set.violation(u));
         }
-        if (0.5 * self.spec.dt * u[1]).abs() < 0.5 * std::f64::consts::PI {
+        if aux_point_defined(self.spec.dt, u) {
             v = v.max(
                 self.workspace()
                     .violation(&aux_point_unchecked(self.spec.dt, x, u)),

@@ -451,6 +451,14 @@ impl InputSet {
         ]
     }
 
+    /// The values `h_i . u - d omega_max` of the four half-spaces of [`InputSet::halfspaces`]
+    /// (`<= 0` inside U): the constraint rows of U in OCP (18).
+    #[inline]
+    pub fn constraint_values(&self, u: &Input) -> [f64; 4] {
+        self.halfspaces()
+            .map(|(h, lim)| h[0] * u[0] + h[1] * u[1] - lim)
+    }
+
     /// `(2|u1| + b|u2|) / (d omega_max)`: below 1 inside U, 1 on its boundary.
     pub fn load(&self, u: &Input) -> f64 {
         (2.0 * u[0].abs() + self.track_width * u[1].abs()) / self.limit
@@ -518,6 +526,16 @@ impl TurnRateSet {
         self.eta * PI / self.dt
     }
 
+    /// Coefficients of `u2` in the two rows of D: `+u2 <= eta pi/dt`, `-u2 <= eta pi/dt`.
+    pub const ROW_SIGNS: [f64; 2] = [1.0, -1.0];
+
+    /// The values of the two rows of D, `(u2 - eta pi/dt, -u2 - eta pi/dt)` (`<= 0` inside D).
+    #[inline]
+    pub fn constraint_values(&self, u: &Input) -> [f64; 2] {
+        let m = self.max_turn_rate();
+        [u[1] - m, -u[1] - m]
+    }
+
     /// `u ∈ D` up to `tol` (rad/s).
     pub fn contains(&self, u: &Input, tol: f64) -> bool {
         u[1].abs() - self.max_turn_rate() <= tol
@@ -547,6 +565,16 @@ impl HeadingSet {
     pub fn center(&self) -> f64 {
         self.center
     }
+    /// Coefficients of `x3` in the two rows of E: `+(x3 - x3*) <= pi`, `-(x3 - x3*) <= pi`.
+    pub const ROW_SIGNS: [f64; 2] = [1.0, -1.0];
+
+    /// The values of the two rows of E, `(x3 - x3* - pi, -(x3 - x3*) - pi)` (`<= 0` inside E).
+    #[inline]
+    pub fn constraint_values(&self, x: &State) -> [f64; 2] {
+        let d = x[2] - self.center;
+        [d - PI, -d - PI]
+    }
+
     /// `x ∈ E` up to `tol` (rad).
     pub fn contains(&self, x: &State, tol: f64) -> bool {
         (x[2] - self.center).abs() - PI <= tol
@@ -575,7 +603,7 @@ pub fn aux_point(dt: f64, x: &State, u: &Input) -> Result<Vector2<f64>> {
     check_positive("dt", dt)?;
     crate::model::check_state("x", x)?;
     crate::model::check_input("u", u)?;
-    if (0.5 * dt * u[1]).abs() >= 0.5 * PI {
+    if !aux_point_defined(dt, u) {
         return Err(Error::InvalidArgument {
             name: "u",
             reason: format!(
@@ -585,6 +613,13 @@ pub fn aux_point(dt: f64, x: &State, u: &Input) -> Result<Vector2<f64>> {
         });
     }
     Ok(aux_point_unchecked(dt, x, u))
+}
+
+/// Whether g of (12) is defined at `u`: `|dt u2 / 2| < pi/2`, the domain of tanc (every
+/// `u ∈ D` is inside it).
+#[inline]
+pub(crate) fn aux_point_defined(dt: f64, u: &Input) -> bool {
+    (0.5 * dt * u[1]).abs() < 0.5 * PI
 }
 
 /// g of (12) without argument checks (hot path; requires `|dt u2/2| < pi/2`).

@@ -1,0 +1,228 @@
+//! The QP Hessian: exact Hessian of the Lagrangian per stage, the augmentation by the penalty of
+//! the linearized dynamics and predicted-active rows (checked positive definite by a banded
+//! Cholesky factorization), or the blockwise projection onto the PSD cone.
+
+use super::qp::scatter;
+use super::{HessianMode, SqpSolver, ACTIVE_MULTIPLIER_REL, AUGMENTATION_ATTEMPTS};
+use nalgebra::{Matrix5, SymmetricEigen};
+
+/// Relative floor for the eigenvalues of the projected exact Hessian blocks.
+pub(crate) const HESSIAN_EIG_FLOOR: f64 = 1e-8;
+
+/// Half-bandwidth of the QP Hessian in the interleaved variable order (stage block plus the
+/// coupling of `(x_k, u_k)` with `x_{k+1}` through the dynamics penalty).
+pub(super) const HESSIAN_BANDWIDTH: usize = 7;
+
+/// Project a symmetric 5x5 block onto the PSD cone with a relative eigenvalue floor.
+pub(super) fn project_psd(h: &Matrix5<f64>) -> Matrix5<f64> {
+    let sym = (h + h.transpose()) * 0.5;
+    let eig = SymmetricEigen::new(sym);
+    let scale = eig.eigenvalues.amax().max(1.0);
+    let floor = HESSIAN_EIG_FLOOR * scale;
+    if eig.eigenvalues.iter().all(|&l| l >= floor) {
+        return sym;
+    }
+    let mut vals = eig.eigenvalues;
+    for l in vals.iter_mut() {
+        *l = l.max(floor);
+    }
+    eig.eigenvectors * Matrix5::from_diagonal(&vals) * eig.eigenvectors.transpose()
+}
+
+impl SqpSolver {
+    /// Exact Hessian of the Lagrangian of stage `k` (cost plus multiplier-weighted curvature of
+    /// the dynamics and of g).
+    pub(super) fn lagrangian_block(&self, k: usize, use_multipliers: bool) -> Matrix5<f64> {
+        let se = &self.stages[k];
+        let mut h = se.cost.hessian;
+        if use_multipliers {
+            for j in 0..2 {
+                h += se.f_hess[j] * self.z[self.lay.dyn_row(k) + j];
+            }
+            let (_, _, g_row, _, _) = self.lay.stage_rows(k);
+            for (i, nrm) in self.ocp.workspace().normals().iter().enumerate() {
+                let zi = self.z[g_row + i];
+                if zi != 0.0 {
+                    h += (se.g_hess[0] * nrm[0] + se.g_hess[1] * nrm[1]) * zi;
+                }
+            }
+        }
+        h
+    }
+
+    /// Assemble blockdiag(H_k) + mu * (penalty of the equality rows) into the band storage.
+    pub(super) fn assemble_band(&mut self, blocks: impl Fn(&Self, usize) -> Matrix5<f64>, mu: f64) {
+        pub(super) const W: usize = HESSIAN_BANDWIDTH + 1;
+        self.band.iter_mut().for_each(|v| *v = 0.0);
+        let m = self.lay.m;
+        for k in 0..m {
+            let h = blocks(self, k);
+            for i in 0..5 {
+                for j in 0..=i {
+                    let (r, c) = (self.lay.x(k) + i, self.lay.x(k) + j);
+                    self.band[r * W + (r - c)] += h[(i, j)];
+                }
+            }
+        }
+        if mu > 0.0 {
+            // x_0 and x_M rows: identity
+            for i in 0..3 {
+                self.band[i * W] += mu;
+                let r = self.lay.x(m) + i;
+                self.band[r * W] += mu;
+            }
+            // dynamics rows: v = (df_r/dz_k, -e_r on x_{k+1})
+            for k in 0..m {
+                let jac = self.stages[k].f_jac;
+                for r in 0..3 {
+                    let mut idx = [0usize; 6];
+                    let mut val = [0.0f64; 6];
+                    for j in 0..5 {
+                        idx[j] = self.lay.x(k) + j;
+                        val[j] = jac[(r, j)];
+                    }
+                    idx[5] = self.lay.x(k + 1) + r;
+                    val[5] = -1.0;
+                    for a in 0..6 {
+                        for b in 0..6 {
+                            if idx[b] <= idx[a] {
+                                self.band[idx[a] * W + (idx[a] - idx[b])] += mu * val[a] * val[b];
+                            }
+                        }
+                    }
+                }
+            }
+            // inequality rows predicted active
+            let pat = &self.qp.a_pat;
+            for &row in &self.aug_rows {
+                let (s0, s1) = self.ineq_slots[row];
+                for a in s0..s1 {
+                    for b in s0..s1 {
+                        let (ca, cb) = (pat.cols[a], pat.cols[b]);
+                        if cb <= ca {
+                            self.band[ca * W + (ca - cb)] +=
+                                mu * self.qp.a_slots[a] * self.qp.a_slots[b];
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Banded Cholesky of `band` into `chol`; false if a pivot is not safely positive.
+    pub(super) fn band_is_positive_definite(&mut self) -> bool {
+        pub(super) const W: usize = HESSIAN_BANDWIDTH + 1;
+        let n = self.lay.n;
+        let scale = (0..n).fold(1.0_f64, |s, i| s.max(self.band[i * W].abs()));
+        let tiny = HESSIAN_EIG_FLOOR * scale;
+        for i in 0..n {
+            let j0 = i.saturating_sub(HESSIAN_BANDWIDTH);
+            for j in j0..=i {
+                let mut sum = self.band[i * W + (i - j)];
+                for t in j0.max(j.saturating_sub(HESSIAN_BANDWIDTH))..j {
+                    sum -= self.chol[i * W + (i - t)] * self.chol[j * W + (j - t)];
+                }
+                if i == j {
+                    if sum.is_nan() || sum <= tiny {
+                        return false;
+                    }
+                    self.chol[i * W] = sum.sqrt();
+                } else {
+                    self.chol[i * W + (i - j)] = sum / self.chol[j * W];
+                }
+            }
+        }
+        true
+    }
+
+    /// Fill P, q, A, b of the normal QP at the current evaluation.
+    pub(super) fn fill_qp(&mut self, use_multipliers: bool) {
+        pub(super) const W: usize = HESSIAN_BANDWIDTH + 1;
+        self.fill_a_slots();
+        let mut mu = 0.0;
+        match self.settings.hessian {
+            HessianMode::GaussNewton => {
+                self.assemble_band(|s, k| s.stages[k].cost.gauss_newton, 0.0);
+            }
+            HessianMode::ExactProjected => {
+                self.assemble_band(
+                    |s, k| project_psd(&s.lagrangian_block(k, use_multipliers)),
+                    0.0,
+                );
+            }
+            HessianMode::ExactAugmented => {
+                self.aug_rows.clear();
+                if use_multipliers {
+                    let zmax = self.z[self.lay.n_eq..]
+                        .iter()
+                        .fold(1.0_f64, |m, v| m.max(*v));
+                    for row in self.lay.n_eq..self.lay.rows() {
+                        if self.z[row] > ACTIVE_MULTIPLIER_REL * zmax {
+                            self.aug_rows.push(row);
+                        }
+                    }
+                }
+                let mut scale: f64 = 1.0;
+                for k in 0..self.lay.m {
+                    scale = scale.max(self.lagrangian_block(k, use_multipliers).amax());
+                }
+                let mut ok = false;
+                let mut trial = scale;
+                for _ in 0..AUGMENTATION_ATTEMPTS {
+                    self.assemble_band(|s, k| s.lagrangian_block(k, use_multipliers), trial);
+                    if self.band_is_positive_definite() {
+                        ok = true;
+                        mu = trial;
+                        break;
+                    }
+                    trial *= 100.0;
+                }
+                if !ok {
+                    self.fallbacks_to_projection += 1;
+                    self.assemble_band(
+                        |s, k| project_psd(&s.lagrangian_block(k, use_multipliers)),
+                        0.0,
+                    );
+                }
+            }
+        }
+        for s in 0..self.qp.p_slots.len() {
+            let (r, c) = (self.qp.p_pat.rows[s], self.qp.p_pat.cols[s]);
+            self.qp.p_slots[s] = self.band[c * W + (c - r)];
+        }
+        let lay = &self.lay;
+        for i in 0..lay.n {
+            self.qp.q[i] = self.grad[i];
+        }
+        if mu > 0.0 {
+            // linear term of mu/2 ||C d + c||^2: mu C^T c
+            for i in 0..3 {
+                self.qp.q[i] += mu * self.cons[i];
+                self.qp.q[lay.x(lay.m) + i] += mu * self.cons[lay.terminal_row() + i];
+            }
+            for k in 0..lay.m {
+                let jac = self.stages[k].f_jac;
+                for r in 0..3 {
+                    let c = self.cons[lay.dyn_row(k) + r];
+                    for j in 0..5 {
+                        self.qp.q[lay.x(k) + j] += mu * jac[(r, j)] * c;
+                    }
+                    self.qp.q[lay.x(k + 1) + r] -= mu * c;
+                }
+            }
+            for &row in &self.aug_rows {
+                let (s0, s1) = self.ineq_slots[row];
+                let h = self.cons[row];
+                for a in s0..s1 {
+                    self.qp.q[self.qp.a_pat.cols[a]] += mu * self.qp.a_slots[a] * h;
+                }
+            }
+        }
+        self.mu = mu;
+        for i in 0..lay.rows() {
+            self.qp.b[i] = -self.cons[i];
+        }
+        scatter(&self.qp.p_pat, &self.qp.p_slots, &mut self.qp.p_nz);
+        scatter(&self.qp.a_pat, &self.qp.a_slots, &mut self.qp.a_nz);
+    }
+}

@@ -1,0 +1,823 @@
+//! SQP solver for OCP (18), with QP subproblems solved by Clarabel.
+//!
+//! # Formulation
+//! Multiple shooting: the decision vector is `w = (x_0, u_0, x_1, u_1, ..., x_{M-1}, u_{M-1}, x_M)`
+//! with `M = N + 4`; `x_0` and `x_M` are fixed by equality rows (start and terminal equality
+//! (18)). The dynamics `x_{k+1} = f(x_k, u_k)` of (6) and `g(x_k, u_k) ∈ C` of (12) are
+//! linearized; U, D, X and E are linear and enter the QP exactly. The Hessian of every stage is
+//! a 5x5 block (the Lagrangian is separable by stage), either
+//! * [`HessianMode::GaussNewton`]: `sum_i 2 w_i J_i^T Q J_i + 2 c dt R` of the quadrature form of
+//!   the cost (8), positive definite, or
+//! * [`HessianMode::ExactProjected`]: the exact Hessian of the Lagrangian (cost, dynamics and g
+//!   curvature weighted by the QP multipliers), projected blockwise onto the positive
+//!   semidefinite cone (eigenvalues floored at [`HESSIAN_EIG_FLOOR`] relative).
+//!
+//! # Globalization
+//! An l1 merit function `J(w) + rho (||c_eq(w)||_1 + sum max(0, c_in(w)))` with Armijo
+//! backtracking; `rho` grows to exceed the largest QP multiplier. When a linearization is
+//! inconsistent (Clarabel reports infeasibility), an elastic QP with l1-penalized slacks on the
+//! linearized dynamics and g rows is solved instead; Clarabel's output is used as a step only
+//! when its status is `Solved` (or `AlmostSolved`).
+//!
+//! # Termination
+//! Converged when the scaled stationarity `||∇J + A^T z||_inf / max(1, ||∇J||_inf)` and the
+//! complementarity are below [`SqpSettings::kkt_tolerance`] and the constraint violation is below
+//! [`SqpSettings::feasibility_tolerance`]. Otherwise the status says why it stopped.
+//!
+//! # Allocation
+//! All buffers and the two Clarabel solvers (normal and elastic) are created once per problem
+//! shape; each iteration refills them with `update_P/q/A/b` (presolve off, structural zeros
+//! kept), so a solve does not allocate in the SQP loop.
+
+mod constraints;
+mod hessian;
+mod layout;
+mod merit;
+mod qp;
+
+use self::constraints::StageEval;
+use self::hessian::HESSIAN_BANDWIDTH;
+use self::layout::Layout;
+use self::qp::{clarabel_settings, copy_into_elastic, solve_qp, Qp, QpOutcome, StageSlots};
+use crate::cost::CostEval;
+use crate::model::{Input, State};
+use crate::ocp::Ocp;
+use nalgebra::{Matrix2x5, Matrix3x5, Matrix5, Vector5};
+use std::time::{Duration, Instant};
+
+/// How the QP Hessian is formed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HessianMode {
+    /// Gauss–Newton on the quadrature residuals of the integral cost (8).
+    GaussNewton,
+    /// Exact Hessian of the Lagrangian, projected blockwise to be positive semidefinite.
+    ExactProjected,
+    /// Exact Hessian of the Lagrangian plus the penalty `mu/2 ||C d + c||^2` of the linearized
+    /// dynamics rows. On the QP's feasible set the penalty vanishes, so the QP step is the exact
+    /// Newton–SQP step whenever the penalized Hessian is positive definite (checked by a banded
+    /// Cholesky factorization, with `mu` raised up to 3 times); otherwise
+    /// the iteration falls back to the blockwise projection.
+    ExactAugmented,
+}
+
+/// Relative rounding noise of the merit function tolerated by the Armijo test (without it, a
+/// step that only repairs a constraint violation of ~1e-9 at a converged point is rejected).
+pub(crate) const MERIT_ROUNDOFF: f64 = 1e-14;
+
+/// A QP multiplier above this fraction of the largest one marks its row as predicted active.
+pub(crate) const ACTIVE_MULTIPLIER_REL: f64 = 1e-6;
+
+/// Largest iteration cap ([`SqpSettings::max_iterations`], and the caps of
+/// [`crate::ControllerSettings`]: `multistart_iterations`, `warm_max_iterations`).
+pub const MAX_ITERATIONS: usize = 100_000;
+
+/// How many times the augmentation weight `mu` is raised (x100) before falling back.
+pub(crate) const AUGMENTATION_ATTEMPTS: usize = 3;
+
+/// SQP settings. All fields are public; [`SqpSettings::validate`] checks them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SqpSettings {
+    /// Iteration cap (>= 1).
+    pub max_iterations: usize,
+    /// Tolerance on the scaled stationarity and complementarity.
+    pub kkt_tolerance: f64,
+    /// Tolerance on the largest constraint violation (dynamics in the max-norm, inequalities).
+    /// The default 1e-9 keeps the rollout of a converged sequence within a few 1e-9 of the
+    /// terminal equality, so its cost matches IPOPT's optimal value to about 1e-9 relative
+    /// (with 1e-8 the rollout missed x* by 2e-8 and undercut the optimum by 1.1e-8 relative).
+    /// It sits above the accuracy floor of the QP steps at `qp_tolerance = 1e-10` (converged
+    /// iterates show 3e-10 to 7e-10).
+    pub feasibility_tolerance: f64,
+    /// Optional wall-time budget. It bounds one solve of [`SqpSolver::solve`], and a whole
+    /// [`crate::Controller::step`] or [`crate::Controller::solve`], cold multistart included:
+    /// every SQP run of the step stops when the step's budget is used up, and the best
+    /// admissible sequence so far (at worst the certified candidate or guess (24)) is applied.
+    /// The budget is checked before every SQP iteration, so a step can overrun it by one
+    /// iteration (one evaluation and one QP) plus the rollouts of the candidates. Must be at
+    /// least 1 ns.
+    pub time_budget: Option<Duration>,
+    /// Hessian approximation.
+    pub hessian: HessianMode,
+    /// Clarabel iteration cap per QP.
+    pub qp_max_iterations: u32,
+    /// Clarabel gap and feasibility tolerances.
+    pub qp_tolerance: f64,
+    /// Armijo constant of the line search.
+    pub armijo: f64,
+    /// Smallest step length before the line search gives up.
+    pub min_step: f64,
+    /// Weight of the l1 slacks of the elastic QP.
+    pub elastic_weight: f64,
+    /// Print one line per SQP iteration to stderr (cost, violation, KKT residual, step length,
+    /// merit parameter). Default false.
+    pub verbose: bool,
+    /// Fault injection for robustness tests: when `k > 0`, every `k`-th QP of a solve (counted
+    /// from 1, normal and elastic QPs alike) is reported as failed without calling Clarabel, as
+    /// if the QP solver had broken down. `0` (the default) never injects a failure.
+    pub qp_failure_period: usize,
+}
+
+impl Default for SqpSettings {
+    fn default() -> Self {
+        Self {
+            max_iterations: 100,
+            kkt_tolerance: 1e-8,
+            feasibility_tolerance: 1e-9,
+            time_budget: None,
+            hessian: HessianMode::ExactAugmented,
+            qp_max_iterations: 200,
+            qp_tolerance: 1e-10,
+            armijo: 1e-4,
+            min_step: 1e-10,
+            elastic_weight: 1e3,
+            qp_failure_period: 0,
+            verbose: false,
+        }
+    }
+}
+
+impl SqpSettings {
+    /// Check every field.
+    ///
+    /// # Errors
+    /// A non-positive or non-finite tolerance, weight or budget, or a zero iteration cap.
+    pub fn validate(&self) -> crate::Result<()> {
+        use crate::error::{check_positive, Error};
+        if !(1..=MAX_ITERATIONS).contains(&self.max_iterations) {
+            return Err(Error::InvalidArgument {
+                name: "max_iterations",
+                reason: format!(
+                    "must lie in [1, {}], got {}",
+                    MAX_ITERATIONS, self.max_iterations
+                ),
+            });
+        }
+        if self.qp_max_iterations == 0 {
+            return Err(Error::InvalidArgument {
+                name: "qp_max_iterations",
+                reason: "must be >= 1".into(),
+            });
+        }
+        check_positive("kkt_tolerance", self.kkt_tolerance)?;
+        check_positive("feasibility_tolerance", self.feasibility_tolerance)?;
+        check_positive("qp_tolerance", self.qp_tolerance)?;
+        check_positive("elastic_weight", self.elastic_weight)?;
+        check_positive("min_step", self.min_step)?;
+        if !(self.armijo > 0.0 && self.armijo < 0.5) {
+            return Err(Error::InvalidArgument {
+                name: "armijo",
+                reason: format!("must lie in (0, 0.5), got {}", self.armijo),
+            });
+        }
+        if let Some(b) = self.time_budget {
+            if b.is_zero() {
+                return Err(Error::InvalidArgument {
+                    name: "time_budget",
+                    reason: "must be positive".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Initial multipliers of a solve (they weight the curvature of the exact Hessian in the first
+/// QP, and the KKT test of the initial point uses them).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WarmMultipliers {
+    /// Zero: a cold start.
+    Zero,
+    /// Those of the previous solve shifted by one stage, as the controller shifts the inputs.
+    Shifted,
+    /// Shifted, plus the correction the previous warm solve applied to its own shifted
+    /// multipliers (the multiplier half of the controller's predicted warm start).
+    Predicted,
+}
+
+/// Why the SQP stopped.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SqpStatus {
+    /// KKT conditions met to tolerance.
+    Converged,
+    /// Iteration cap reached.
+    IterationLimit,
+    /// Time budget exhausted.
+    TimeLimit,
+    /// Even the elastic QP had no solution.
+    InfeasibleSubproblem,
+    /// The QP solver failed numerically or the line search found no descent.
+    NumericalFailure,
+}
+
+impl SqpStatus {
+    /// Short lower-case name (`"converged"`, `"iteration_limit"`, ...).
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            SqpStatus::Converged => "converged",
+            SqpStatus::IterationLimit => "iteration_limit",
+            SqpStatus::TimeLimit => "time_limit",
+            SqpStatus::InfeasibleSubproblem => "infeasible_subproblem",
+            SqpStatus::NumericalFailure => "numerical_failure",
+        }
+    }
+}
+
+/// Outcome of one SQP solve (the iterate itself is in [`SqpSolver::inputs`] /
+/// [`SqpSolver::states`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SqpReport {
+    /// Why it stopped.
+    pub status: SqpStatus,
+    /// SQP iterations (QPs solved, elastic ones included).
+    pub iterations: usize,
+    /// Total Clarabel iterations.
+    pub qp_iterations: usize,
+    /// Elastic QPs solved.
+    pub elastic_qps: usize,
+    /// Scaled KKT residual at the returned iterate.
+    pub kkt_residual: f64,
+    /// Largest constraint violation at the returned iterate (multiple-shooting form).
+    pub max_violation: f64,
+    /// Cost of (18) at the returned iterate.
+    pub cost: f64,
+    /// Wall time.
+    pub solve_time: Duration,
+}
+
+impl SqpReport {
+    /// The report of a solve that was not run (out of time before it started), at a point of
+    /// the given cost and violation.
+    pub(crate) fn not_run(cost: f64, max_violation: f64) -> Self {
+        Self {
+            status: SqpStatus::TimeLimit,
+            iterations: 0,
+            qp_iterations: 0,
+            elastic_qps: 0,
+            kkt_residual: f64::INFINITY,
+            max_violation,
+            cost,
+            solve_time: Duration::ZERO,
+        }
+    }
+}
+
+/// The SQP solver for one OCP shape (horizon, workspace size). Create once, solve many times.
+pub struct SqpSolver {
+    ocp: Ocp,
+    settings: SqpSettings,
+    lay: Layout,
+    slots: Vec<StageSlots>,
+    qp: Qp,
+    eqp: Qp,
+    // iterate and trial point
+    w: Vec<f64>,
+    w_trial: Vec<f64>,
+    d: Vec<f64>,
+    z: Vec<f64>,    // multipliers of the normal QP rows (length rows)
+    grad: Vec<f64>, // ∇J
+    cons: Vec<f64>, // constraint values c (eq rows) and h (ineq rows), h <= 0 feasible
+    ad: Vec<f64>,   // A d
+    stages: Vec<StageEval>,
+    x0: State,
+    inputs: Vec<Input>,
+    states: Vec<State>,
+    rho: f64,
+    band: Vec<f64>, // lower band of the QP Hessian, (i, i - j) at i * (BW + 1) + (i - j)
+    chol: Vec<f64>, // its banded Cholesky factor (positive-definiteness test)
+    /// How often the last solve fell back from the augmented to the projected Hessian.
+    fallbacks_to_projection: usize,
+    /// Slot range of every inequality row in the constraint pattern (entries are contiguous).
+    ineq_slots: Vec<(usize, usize)>,
+    /// Inequality rows predicted active (positive multiplier) and added to the penalty.
+    aug_rows: Vec<usize>,
+    /// The penalty weight used in the last QP (0 if none).
+    mu: f64,
+    /// Multipliers of the previous solve shifted by one stage (scratch).
+    z_shift: Vec<f64>,
+    /// Whether `z` holds the multipliers of a previous solve.
+    have_solved: bool,
+    /// Correction of the shifted multipliers at the last converged warm solve (final minus
+    /// shifted), added by [`WarmMultipliers::Predicted`].
+    z_corr: Vec<f64>,
+    have_z_corr: bool,
+    /// Wall-clock deadline of the current step (see [`SqpSolver::set_deadline`]).
+    deadline: Option<Instant>,
+}
+
+/// The fault injection of [`SqpSettings::qp_failure_period`]: counts the QPs of a solve.
+struct FaultInjection {
+    period: usize,
+    count: usize,
+}
+
+impl FaultInjection {
+    fn new(period: usize) -> Self {
+        Self { period, count: 0 }
+    }
+    /// Whether the next QP is reported as failed.
+    fn next_fails(&mut self) -> bool {
+        self.count += 1;
+        self.period > 0 && self.count.is_multiple_of(self.period)
+    }
+}
+
+impl SqpSolver {
+    /// Set up the solver for `ocp`.
+    ///
+    /// # Errors
+    /// Invalid settings.
+    pub fn new(ocp: &Ocp, settings: SqpSettings) -> crate::Result<Self> {
+        settings.validate()?;
+        let lay = Layout::new(ocp);
+        let mut slots = Vec::with_capacity(lay.m);
+        let (qp, eqp) = {
+            let build = |elastic: bool, slots_out: Option<&mut Vec<StageSlots>>| {
+                Self::build_qp(ocp, &lay, &settings, elastic, slots_out)
+            };
+            let qp = build(false, Some(&mut slots));
+            let eqp = build(true, None);
+            (qp, eqp)
+        };
+        let rows = lay.rows();
+        let m = lay.m;
+        // slot ranges of the inequality rows (pushed contiguously)
+        let mut ineq_slots = vec![(0usize, 0usize); rows];
+        {
+            let pat = &qp.a_pat;
+            let mut s = 0;
+            while s < pat.rows.len() {
+                let r = pat.rows[s];
+                let mut e = s;
+                while e < pat.rows.len() && pat.rows[e] == r {
+                    e += 1;
+                }
+                if r >= lay.n_eq && r < rows {
+                    ineq_slots[r] = (s, e);
+                }
+                s = e;
+            }
+        }
+        let zero_eval = StageEval {
+            cost: CostEval {
+                value: 0.0,
+                grad: Vector5::zeros(),
+                gauss_newton: Matrix5::zeros(),
+                hessian: Matrix5::zeros(),
+            },
+            f_jac: Matrix3x5::zeros(),
+            f_hess: [Matrix5::zeros(); 2],
+            g_jac: Matrix2x5::zeros(),
+            g_hess: [Matrix5::zeros(); 2],
+        };
+        Ok(Self {
+            ocp: ocp.clone(),
+            settings,
+            slots,
+            qp,
+            eqp,
+            w: vec![0.0; lay.n],
+            w_trial: vec![0.0; lay.n],
+            d: vec![0.0; lay.n],
+            z: vec![0.0; rows],
+            grad: vec![0.0; lay.n],
+            cons: vec![0.0; rows],
+            ad: vec![0.0; rows],
+            stages: vec![zero_eval; m],
+            x0: State::zeros(),
+            inputs: vec![Input::zeros(); m],
+            states: vec![State::zeros(); m + 1],
+            rho: 1.0,
+            band: vec![0.0; lay.n * (HESSIAN_BANDWIDTH + 1)],
+            chol: vec![0.0; lay.n * (HESSIAN_BANDWIDTH + 1)],
+            fallbacks_to_projection: 0,
+            ineq_slots,
+            aug_rows: Vec::with_capacity(rows),
+            mu: 0.0,
+            deadline: None,
+            z_shift: vec![0.0; rows],
+            have_solved: false,
+            z_corr: vec![0.0; rows],
+            have_z_corr: false,
+            lay,
+        })
+    }
+
+    /// The OCP this solver was built for.
+    pub fn ocp(&self) -> &Ocp {
+        &self.ocp
+    }
+    /// The settings.
+    pub fn settings(&self) -> &SqpSettings {
+        &self.settings
+    }
+    /// Replace the settings (same problem shape).
+    ///
+    /// # Errors
+    /// Invalid settings.
+    pub fn set_settings(&mut self, settings: SqpSettings) -> crate::Result<()> {
+        settings.validate()?;
+        self.settings = settings;
+        let s = clarabel_settings(&settings);
+        self.qp.settings = s.clone();
+        self.eqp.settings = s;
+        for qp in [&mut self.qp, &mut self.eqp] {
+            if let Some(solver) = qp.solver.as_mut() {
+                // only tolerances and iteration caps differ: never fails for valid values
+                let _ = solver.update_settings(qp.settings.clone());
+            }
+        }
+        Ok(())
+    }
+    /// Inputs of the last iterate (`N + 4`).
+    pub fn inputs(&self) -> &[Input] {
+        &self.inputs
+    }
+    /// States of the last iterate (`N + 5`, multiple-shooting nodes).
+    pub fn states(&self) -> &[State] {
+        &self.states
+    }
+
+    /// Solve OCP (18) from `x0`, starting at the guess `inputs` (length `N + 4`) and, if given,
+    /// the multiple-shooting states `states` (length `N + 5`; otherwise the rollout is used).
+    ///
+    /// # Errors
+    /// Sequences of the wrong length or with non-finite entries. Not converging is a status of
+    /// the report, not an error.
+    pub fn solve(
+        &mut self,
+        x0: &State,
+        inputs: &[Input],
+        states: Option<&[State]>,
+    ) -> crate::Result<SqpReport> {
+        let cap = self.settings.max_iterations;
+        self.solve_limited(x0, inputs, states, cap, WarmMultipliers::Zero)
+    }
+
+    /// Check the arguments of a solve.
+    fn check_arguments(
+        &self,
+        x0: &State,
+        inputs: &[Input],
+        states: Option<&[State]>,
+    ) -> crate::Result<()> {
+        use crate::error::{check_all_finite, Error};
+        let m = self.lay.m;
+        if inputs.len() != m {
+            return Err(Error::InvalidArgument {
+                name: "inputs",
+                reason: format!("need N + 4 = {m} inputs, got {}", inputs.len()),
+            });
+        }
+        check_all_finite("x0", x0.as_slice())?;
+        for u in inputs {
+            check_all_finite("inputs", u.as_slice())?;
+        }
+        if let Some(xs) = states {
+            if xs.len() != m + 1 {
+                return Err(Error::InvalidArgument {
+                    name: "states",
+                    reason: format!("need N + 5 = {} states, got {}", m + 1, xs.len()),
+                });
+            }
+            for x in xs {
+                check_all_finite("states", x.as_slice())?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Stop every solve at `deadline` (besides [`SqpSettings::time_budget`]); the controller
+    /// sets it so that its budget bounds a whole step.
+    pub(crate) fn set_deadline(&mut self, deadline: Option<Instant>) {
+        self.deadline = deadline;
+    }
+
+    /// Shift the multipliers of the last solve by one stage (as the inputs are shifted by the
+    /// controller), into `z_shift`. Rows that have no predecessor get zero.
+    fn shift_multipliers(&mut self) {
+        let lay = &self.lay;
+        let m = lay.m;
+        self.z_shift.iter_mut().for_each(|v| *v = 0.0);
+        for k in 0..m - 1 {
+            for i in 0..3 {
+                self.z_shift[lay.dyn_row(k) + i] = self.z[lay.dyn_row(k + 1) + i];
+            }
+            let (nu, nd, ng, nx, ne) = lay.stage_rows(k);
+            let (ou, od, og, ox, oe) = lay.stage_rows(k + 1);
+            if let (Some(nu), Some(ou)) = (nu, ou) {
+                self.z_shift[nu..nu + 4].copy_from_slice(&self.z[ou..ou + 4]);
+            }
+            self.z_shift[nd..nd + 2].copy_from_slice(&self.z[od..od + 2]);
+            self.z_shift[ng..ng + lay.nc].copy_from_slice(&self.z[og..og + lay.nc]);
+            if k >= 1 {
+                self.z_shift[nx..nx + lay.nc].copy_from_slice(&self.z[ox..ox + lay.nc]);
+                self.z_shift[ne..ne + 2].copy_from_slice(&self.z[oe..oe + 2]);
+            }
+        }
+        let t = lay.terminal_row();
+        for i in 0..3 {
+            self.z_shift[t + i] = self.z[t + i];
+        }
+    }
+
+    /// [`SqpSolver::solve`] with an iteration cap that overrides
+    /// [`SqpSettings::max_iterations`] for this call (if smaller), and the initial multipliers
+    /// (for a warm start from a shifted sequence; without a previous solve they are zero).
+    ///
+    /// # Errors
+    /// As [`SqpSolver::solve`].
+    pub fn solve_limited(
+        &mut self,
+        x0: &State,
+        inputs: &[Input],
+        states: Option<&[State]>,
+        max_iterations: usize,
+        multipliers: WarmMultipliers,
+    ) -> crate::Result<SqpReport> {
+        self.check_arguments(x0, inputs, states)?;
+        Ok(self.run(x0, inputs, states, max_iterations, multipliers))
+    }
+
+    /// [`SqpSolver::solve_limited`] without argument checks (the controller's data is checked).
+    ///
+    /// The recipe: set up the iterate ([`SqpSolver::start_iterate`]); then, until a stopping
+    /// test holds, evaluate, solve the QP (falling back to the elastic QP), take its step and
+    /// multipliers, update the merit parameter and line-search the step.
+    pub(crate) fn run(
+        &mut self,
+        x0: &State,
+        inputs: &[Input],
+        states: Option<&[State]>,
+        max_iterations: usize,
+        multipliers: WarmMultipliers,
+    ) -> SqpReport {
+        let max_iterations = max_iterations.min(self.settings.max_iterations).max(1);
+        let start = Instant::now();
+        let warm_multipliers = self.start_iterate(x0, inputs, states, multipliers);
+        let mut report = SqpReport {
+            status: SqpStatus::IterationLimit,
+            iterations: 0,
+            qp_iterations: 0,
+            elastic_qps: 0,
+            kkt_residual: f64::INFINITY,
+            max_violation: f64::INFINITY,
+            cost: f64::INFINITY,
+            solve_time: Duration::ZERO,
+        };
+        let exact = self.settings.hessian != HessianMode::GaussNewton;
+        self.fallbacks_to_projection = 0;
+        let mut faults = FaultInjection::new(self.settings.qp_failure_period);
+        let mut have_multipliers = warm_multipliers;
+        loop {
+            let cost = self.evaluate(true, exact);
+            let viol = self.violation();
+            report.cost = cost;
+            report.max_violation = viol;
+            report.kkt_residual = if have_multipliers {
+                self.kkt_residual()
+            } else {
+                f64::INFINITY
+            };
+            if let Some(status) = self.stop(&report, max_iterations, start) {
+                report.status = status;
+                break;
+            }
+            // QP subproblem (the elastic QP if the normal one fails)
+            self.fill_qp(exact && have_multipliers);
+            report.iterations += 1;
+            let elastic = match self.solve_subproblem(&mut report, &mut faults) {
+                Ok(elastic) => elastic,
+                Err(status) => {
+                    report.status = status;
+                    break;
+                }
+            };
+            let zmax = self.take_qp_solution(elastic);
+            have_multipliers = true;
+            // KKT test at the current point with the fresh QP multipliers: if it holds, the QP
+            // step is negligible and the current point is returned
+            let kkt = self.kkt_residual();
+            report.kkt_residual = kkt;
+            if !elastic
+                && kkt <= self.settings.kkt_tolerance
+                && viol <= self.settings.feasibility_tolerance
+            {
+                report.status = SqpStatus::Converged;
+                break;
+            }
+            self.update_merit_parameter(zmax, elastic);
+            let Some((alpha, dphi)) = self.line_search(cost) else {
+                report.status = SqpStatus::NumericalFailure;
+                break;
+            };
+            if self.settings.verbose {
+                eprintln!(
+                    "sqp it {:3} cost {:.12e} viol {:.2e} kkt {:.2e} alpha {:.2e} dphi {:.2e} rho {:.1e} mu {:.1e} elastic {} |d| {:.2e}",
+                    report.iterations, cost, viol, kkt, alpha, dphi, self.rho, self.mu, elastic,
+                    self.d.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+                );
+            }
+            self.w.copy_from_slice(&self.w_trial);
+        }
+        self.have_z_corr = warm_multipliers && report.status == SqpStatus::Converged;
+        if self.have_z_corr {
+            for i in 0..self.lay.rows() {
+                self.z_corr[i] = self.z[i] - self.z_shift[i];
+            }
+        }
+        self.export_iterate();
+        report.solve_time = start.elapsed();
+        report
+    }
+
+    /// Set up the iterate of a solve: the given nodes (or the rollout of `inputs`), `x_0` and
+    /// `x_M` at their fixed values, and the initial multipliers (the previous solve's, shifted,
+    /// for a warm start: the exact Hessian of the Lagrangian from the first iteration). Returns
+    /// whether warm multipliers are used.
+    fn start_iterate(
+        &mut self,
+        x0: &State,
+        inputs: &[Input],
+        states: Option<&[State]>,
+        multipliers: WarmMultipliers,
+    ) -> bool {
+        let warm_multipliers = multipliers != WarmMultipliers::Zero && self.have_solved;
+        if warm_multipliers {
+            self.shift_multipliers();
+        }
+        let m = self.lay.m;
+        self.x0 = *x0;
+        let model = *self.ocp.model();
+        let mut x = *x0;
+        for k in 0..m {
+            let xk = match (k, states) {
+                (0, _) => *x0,
+                (_, Some(s)) => s[k],
+                (_, None) => x,
+            };
+            let (xi, ui) = (self.lay.x(k), self.lay.u(k));
+            self.w[xi..xi + 3].copy_from_slice(xk.as_slice());
+            self.w[ui..ui + 2].copy_from_slice(inputs[k].as_slice());
+            x = model.f(&xk, &inputs[k]);
+        }
+        let xm = self.lay.x(m);
+        self.w[xm..xm + 3].copy_from_slice(self.ocp.target().as_slice());
+        if warm_multipliers {
+            self.z.copy_from_slice(&self.z_shift);
+            if self.have_z_corr && multipliers == WarmMultipliers::Predicted {
+                for (z, c) in self.z.iter_mut().zip(&self.z_corr) {
+                    *z += c;
+                }
+            }
+        } else {
+            self.z.iter_mut().for_each(|v| *v = 0.0);
+        }
+        self.rho = 1.0;
+        self.have_solved = true;
+        warm_multipliers
+    }
+
+    /// The stopping tests before a QP: converged, iteration cap, time budget or deadline.
+    fn stop(&self, report: &SqpReport, max_iterations: usize, start: Instant) -> Option<SqpStatus> {
+        if report.kkt_residual <= self.settings.kkt_tolerance
+            && report.max_violation <= self.settings.feasibility_tolerance
+        {
+            return Some(SqpStatus::Converged);
+        }
+        if report.iterations >= max_iterations {
+            return Some(SqpStatus::IterationLimit);
+        }
+        let over_budget = self
+            .settings
+            .time_budget
+            .is_some_and(|b| start.elapsed() >= b);
+        if over_budget || self.deadline.is_some_and(|d| Instant::now() >= d) {
+            return Some(SqpStatus::TimeLimit);
+        }
+        None
+    }
+
+    /// Solve the filled QP; if it is infeasible or fails, the elastic QP. `Ok(elastic)` when a
+    /// solution is available, the stopping status otherwise.
+    fn solve_subproblem(
+        &mut self,
+        report: &mut SqpReport,
+        faults: &mut FaultInjection,
+    ) -> Result<bool, SqpStatus> {
+        let outcome = if faults.next_fails() {
+            (QpOutcome::Failed, 0)
+        } else {
+            solve_qp(&mut self.qp)
+        };
+        report.qp_iterations += outcome.1;
+        match outcome.0 {
+            QpOutcome::Solved => Ok(false),
+            QpOutcome::Infeasible | QpOutcome::Failed => {
+                copy_into_elastic(&self.qp, &mut self.eqp);
+                let o = if faults.next_fails() {
+                    (QpOutcome::Failed, 0)
+                } else {
+                    solve_qp(&mut self.eqp)
+                };
+                report.qp_iterations += o.1;
+                report.elastic_qps += 1;
+                match o.0 {
+                    QpOutcome::Solved => Ok(true),
+                    QpOutcome::Infeasible => Err(SqpStatus::InfeasibleSubproblem),
+                    QpOutcome::Failed => Err(SqpStatus::NumericalFailure),
+                }
+            }
+        }
+    }
+
+    /// Copy the step and the multipliers of the solved (normal or elastic) QP; with the
+    /// augmented Hessian, the penalty of the predicted-active rows acts as an extra multiplier.
+    /// Returns the largest QP multiplier (for the merit parameter).
+    fn take_qp_solution(&mut self, elastic: bool) -> f64 {
+        let (n_vars, n_rows) = (self.lay.n, self.lay.rows());
+        let qp = if elastic { &self.eqp } else { &self.qp };
+        let zmax = match qp.solver.as_ref() {
+            Some(solver) => {
+                let sol = &solver.solution;
+                self.d.copy_from_slice(&sol.x[..n_vars]);
+                self.z.copy_from_slice(&sol.z[..n_rows]);
+                sol.z[..n_rows].iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+            }
+            // a solved QP always has its solver: unreachable, and a zero step if it happened
+            None => {
+                self.d.iter_mut().for_each(|v| *v = 0.0);
+                0.0
+            }
+        };
+        if self.mu > 0.0 && !elastic {
+            for &row in &self.aug_rows {
+                let (s0, s1) = self.ineq_slots[row];
+                let mut ad = self.cons[row];
+                for a in s0..s1 {
+                    ad += self.qp.a_slots[a] * self.d[self.qp.a_pat.cols[a]];
+                }
+                self.z[row] += self.mu * ad;
+            }
+        }
+        zmax
+    }
+
+    /// The l1 merit parameter `rho`: above the largest QP multiplier (and the elastic weight
+    /// after an elastic QP).
+    fn update_merit_parameter(&mut self, zmax: f64, elastic: bool) {
+        if self.rho < 1.1 * zmax + 1e-6 {
+            self.rho = (2.0 * zmax).max(1.1 * zmax + 1e-6);
+        }
+        if elastic {
+            self.rho = self.rho.max(self.settings.elastic_weight);
+        }
+    }
+
+    /// Armijo backtracking on the l1 merit function along `d` into `w_trial`; `rho` is first
+    /// raised so that `d` is a descent direction where it can be. Returns the step length and
+    /// the merit's directional derivative, or `None` if no step is accepted.
+    fn line_search(&mut self, cost: f64) -> Option<(f64, f64)> {
+        let n_vars = self.lay.n;
+        // with D(phi) = g'd - rho (m0 - m1), rho >= g'd / (0.9 (m0 - m1)) gives D(phi) < 0
+        let (gd, m0, m1) = self.linearized_decrease();
+        if gd > 0.0 && m0 > self.settings.feasibility_tolerance && m0 - m1 > 0.0 {
+            self.rho = self.rho.max(1.1 * gd / (0.9 * (m0 - m1)));
+        }
+        let phi0 = cost + self.rho * m0;
+        let dphi = gd + self.rho * (m1 - m0);
+        // without descent (the QP at its accuracy floor) only the full step is tried: no
+        // creeping along a non-descent direction
+        let min_step = if dphi >= 0.0 {
+            1.0
+        } else {
+            self.settings.min_step
+        };
+        let mut alpha = 1.0;
+        while alpha >= min_step {
+            for i in 0..n_vars {
+                self.w_trial[i] = self.w[i] + alpha * self.d[i];
+            }
+            let phi = self.merit_at_trial();
+            if phi.is_finite()
+                && phi
+                    <= phi0
+                        + self.settings.armijo * alpha * dphi.min(0.0)
+                        + MERIT_ROUNDOFF * (1.0 + phi0.abs())
+            {
+                return Some((alpha, dphi));
+            }
+            alpha *= 0.5;
+        }
+        None
+    }
+
+    /// Copy the iterate into `inputs` / `states`.
+    fn export_iterate(&mut self) {
+        let m = self.lay.m;
+        for k in 0..m {
+            self.inputs[k] = self.lay.input(&self.w, k);
+            self.states[k] = self.lay.state(&self.w, k);
+        }
+        self.states[m] = self.lay.state(&self.w, m);
+    }
+}

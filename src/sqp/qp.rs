@@ -1,0 +1,312 @@
+//! The QP subproblem: its sparsity pattern (built once), the normal and elastic Clarabel
+//! solvers, and their refilling with `update_P/q/A/b`.
+
+use super::layout::Layout;
+use super::{SqpSettings, SqpSolver};
+use crate::ocp::Ocp;
+use crate::sets::{HeadingSet, TurnRateSet};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+
+/// A sparse pattern built entry by entry; `perm[s]` is the CSC position of entry `s`.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Pattern {
+    pub(super) rows: Vec<usize>,
+    pub(super) cols: Vec<usize>,
+    pub(super) perm: Vec<usize>,
+}
+
+impl Pattern {
+    pub(super) fn push(&mut self, row: usize, col: usize) -> usize {
+        self.rows.push(row);
+        self.cols.push(col);
+        self.rows.len() - 1
+    }
+    /// Build the CSC matrix (values from `vals` in push order) and `perm`.
+    pub(super) fn csc(&mut self, m: usize, n: usize, vals: &[f64]) -> CscMatrix<f64> {
+        let nnz = self.rows.len();
+        let mut order: Vec<usize> = (0..nnz).collect();
+        order.sort_by_key(|&s| (self.cols[s], self.rows[s]));
+        let mut colptr = vec![0usize; n + 1];
+        let mut rowval = Vec::with_capacity(nnz);
+        let mut nzval = Vec::with_capacity(nnz);
+        self.perm = vec![0; nnz];
+        for (pos, &s) in order.iter().enumerate() {
+            colptr[self.cols[s] + 1] += 1;
+            rowval.push(self.rows[s]);
+            nzval.push(vals[s]);
+            self.perm[s] = pos;
+        }
+        for j in 0..n {
+            colptr[j + 1] += colptr[j];
+        }
+        CscMatrix::new(m, n, colptr, rowval, nzval)
+    }
+}
+
+/// Slot indices of the variable entries of stage k in the constraint matrix.
+#[derive(Debug, Clone)]
+pub(super) struct StageSlots {
+    pub(super) dyn_jac: usize, // 15 entries: rows 3 x cols 5, row-major
+    pub(super) g_rows: usize,  // nc * 5 entries, row-major
+}
+
+/// The QP subproblem data and its Clarabel solver.
+pub(super) struct Qp {
+    pub(super) n: usize,
+    pub(super) rows: usize,
+    pub(super) a_pat: Pattern,
+    pub(super) p_pat: Pattern,
+    pub(super) a_slots: Vec<f64>,
+    pub(super) p_slots: Vec<f64>,
+    pub(super) a_nz: Vec<f64>,
+    pub(super) p_nz: Vec<f64>,
+    pub(super) q: Vec<f64>,
+    pub(super) b: Vec<f64>,
+    pub(super) cones: Vec<SupportedConeT<f64>>,
+    pub(super) solver: Option<DefaultSolver<f64>>,
+    pub(super) settings: DefaultSettings<f64>,
+}
+
+/// Scatter slot values into CSC order.
+pub(super) fn scatter(pat: &Pattern, slots: &[f64], nz: &mut [f64]) {
+    for (s, &v) in slots.iter().enumerate() {
+        nz[pat.perm[s]] = v;
+    }
+}
+
+pub(super) fn clarabel_settings(s: &SqpSettings) -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .max_iter(s.qp_max_iterations)
+        .tol_gap_abs(s.qp_tolerance)
+        .tol_gap_rel(s.qp_tolerance)
+        .tol_feas(s.qp_tolerance)
+        // measured on the Section VI problems: without iterative refinement and equilibration
+        // Clarabel needs fewer iterations and each is cheaper, with the same SQP solutions
+        .iterative_refinement_enable(false)
+        .equilibrate_enable(false)
+        .build()
+        .expect("valid Clarabel settings")
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum QpOutcome {
+    Solved,
+    Infeasible,
+    Failed,
+}
+
+/// Copy the normal QP data (P, q, A, b of the base rows) into the elastic QP.
+pub(super) fn copy_into_elastic(qp: &Qp, eqp: &mut Qp) {
+    let base = qp.a_slots.len();
+    eqp.a_slots[..base].copy_from_slice(&qp.a_slots);
+    eqp.p_slots.copy_from_slice(&qp.p_slots);
+    eqp.q[..qp.n].copy_from_slice(&qp.q);
+    eqp.b[..qp.rows].copy_from_slice(&qp.b);
+    for v in eqp.b[qp.rows..].iter_mut() {
+        *v = 0.0;
+    }
+    scatter(&eqp.p_pat, &eqp.p_slots, &mut eqp.p_nz);
+    scatter(&eqp.a_pat, &eqp.a_slots, &mut eqp.a_nz);
+}
+
+/// Solve a QP with Clarabel (building the solver on first use). Returns the outcome and the
+/// number of interior-point iterations.
+pub(super) fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
+    if let Some(solver) = qp.solver.as_mut() {
+        let ok = solver.update_P(&qp.p_nz).is_ok()
+            && solver.update_q(&qp.q).is_ok()
+            && solver.update_A(&qp.a_nz).is_ok()
+            && solver.update_b(&qp.b).is_ok();
+        if !ok {
+            return (QpOutcome::Failed, 0);
+        }
+    } else {
+        let p = qp_csc(&mut qp.p_pat, qp.n, qp.n, &qp.p_slots);
+        let a = qp_csc(&mut qp.a_pat, qp.rows, qp.n, &qp.a_slots);
+        match DefaultSolver::new(&p, &qp.q, &a, &qp.b, &qp.cones, qp.settings.clone()) {
+            Ok(s) => qp.solver = Some(s),
+            Err(_) => return (QpOutcome::Failed, 0),
+        }
+    }
+    let Some(solver) = qp.solver.as_mut() else {
+        return (QpOutcome::Failed, 0);
+    };
+    solver.solve();
+    let it = solver.solution.iterations as usize;
+    let out = match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {
+            if solver.solution.x.iter().all(|v| v.is_finite()) {
+                QpOutcome::Solved
+            } else {
+                QpOutcome::Failed
+            }
+        }
+        SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+            QpOutcome::Infeasible
+        }
+        _ => QpOutcome::Failed,
+    };
+    (out, it)
+}
+
+pub(super) fn qp_csc(pat: &mut Pattern, m: usize, n: usize, vals: &[f64]) -> CscMatrix<f64> {
+    pat.csc(m, n, vals)
+}
+
+impl SqpSolver {
+    pub(super) fn build_qp(
+        ocp: &Ocp,
+        lay: &Layout,
+        settings: &SqpSettings,
+        elastic: bool,
+        mut slots_out: Option<&mut Vec<StageSlots>>,
+    ) -> Qp {
+        let mut a = Pattern::default();
+        let mut p = Pattern::default();
+        let mut a_vals: Vec<f64> = Vec::new();
+        let put = |pat: &mut Pattern, vals: &mut Vec<f64>, r: usize, c: usize, v: f64| {
+            pat.push(r, c);
+            vals.push(v);
+        };
+        let ws = ocp.workspace();
+        let uset = ocp.input_set();
+        // equality rows
+        for i in 0..3 {
+            put(&mut a, &mut a_vals, i, lay.x(0) + i, 1.0);
+        }
+        for k in 0..lay.m {
+            let dyn_jac = a.rows.len();
+            for i in 0..3 {
+                for j in 0..5 {
+                    put(&mut a, &mut a_vals, lay.dyn_row(k) + i, lay.x(k) + j, 0.0);
+                }
+            }
+            for i in 0..3 {
+                put(
+                    &mut a,
+                    &mut a_vals,
+                    lay.dyn_row(k) + i,
+                    lay.x(k + 1) + i,
+                    -1.0,
+                );
+            }
+            let (u_row, d_row, g_row, x_row, e_row) = lay.stage_rows(k);
+            if let Some(r) = u_row {
+                for (i, (h, _)) in uset.halfspaces().iter().enumerate() {
+                    put(&mut a, &mut a_vals, r + i, lay.u(k), h[0]);
+                    put(&mut a, &mut a_vals, r + i, lay.u(k) + 1, h[1]);
+                }
+            }
+            for (i, s) in TurnRateSet::ROW_SIGNS.iter().enumerate() {
+                put(&mut a, &mut a_vals, d_row + i, lay.u(k) + 1, *s);
+            }
+            let g_rows = a.rows.len();
+            for i in 0..lay.nc {
+                for j in 0..5 {
+                    put(&mut a, &mut a_vals, g_row + i, lay.x(k) + j, 0.0);
+                }
+            }
+            if k >= 1 {
+                for (i, nrm) in ws.normals().iter().enumerate() {
+                    put(&mut a, &mut a_vals, x_row + i, lay.x(k), nrm[0]);
+                    put(&mut a, &mut a_vals, x_row + i, lay.x(k) + 1, nrm[1]);
+                }
+                for (i, s) in HeadingSet::ROW_SIGNS.iter().enumerate() {
+                    put(&mut a, &mut a_vals, e_row + i, lay.x(k) + 2, *s);
+                }
+            }
+            if let Some(s) = slots_out.as_deref_mut() {
+                s.push(StageSlots { dyn_jac, g_rows });
+            }
+        }
+        for i in 0..3 {
+            put(
+                &mut a,
+                &mut a_vals,
+                lay.terminal_row() + i,
+                lay.x(lay.m) + i,
+                1.0,
+            );
+        }
+        // elastic slacks: two per dynamics row, one per g row, each with a row -s <= 0
+        let mut n = lay.n;
+        let mut rows = lay.rows();
+        let mut q = vec![0.0; lay.n];
+        if elastic {
+            let mut slack_rows: Vec<(usize, f64)> = Vec::new();
+            for r in lay.dyn_row(0)..lay.terminal_row() {
+                slack_rows.push((r, 1.0));
+                slack_rows.push((r, -1.0));
+            }
+            for k in 0..lay.m {
+                let (_, _, g_row, _, _) = lay.stage_rows(k);
+                for i in 0..lay.nc {
+                    slack_rows.push((g_row + i, -1.0));
+                }
+            }
+            for (j, (r, s)) in slack_rows.iter().enumerate() {
+                put(&mut a, &mut a_vals, *r, n + j, *s);
+                put(&mut a, &mut a_vals, rows + j, n + j, -1.0);
+                q.push(settings.elastic_weight);
+            }
+            n += slack_rows.len();
+            rows += slack_rows.len();
+        }
+        // Hessian: upper triangle of each 5x5 stage block
+        // plus the coupling of (x_k, u_k) with x_{k+1} and the x_M block (dynamics penalty)
+        let mut p_vals = Vec::new();
+        for k in 0..lay.m {
+            for j in 0..5 {
+                for i in 0..=j {
+                    p.push(lay.x(k) + i, lay.x(k) + j);
+                    p_vals.push(if i == j { 1.0 } else { 0.0 });
+                }
+            }
+            for j in 0..3 {
+                for i in 0..5 {
+                    p.push(lay.x(k) + i, lay.x(k + 1) + j);
+                    p_vals.push(0.0);
+                }
+            }
+        }
+        for j in 0..3 {
+            for i in 0..=j {
+                p.push(lay.x(lay.m) + i, lay.x(lay.m) + j);
+                p_vals.push(if i == j { 1.0 } else { 0.0 });
+            }
+        }
+        let a_csc = a.csc(rows, n, &a_vals);
+        let p_csc = p.csc(n, n, &p_vals);
+        let a_nz = a_csc.nzval.clone();
+        let p_nz = p_csc.nzval.clone();
+        let mut cones = vec![SupportedConeT::ZeroConeT(lay.n_eq)];
+        cones.push(SupportedConeT::NonnegativeConeT(rows - lay.n_eq));
+        let mut b = vec![0.0; rows];
+        // a harmless b (all inequalities slack) for the structure-only first build
+        for v in b.iter_mut().skip(lay.n_eq) {
+            *v = 1.0;
+        }
+        drop((a_csc, p_csc));
+        Qp {
+            n,
+            rows,
+            a_pat: a,
+            p_pat: p,
+            a_slots: a_vals,
+            p_slots: p_vals,
+            a_nz,
+            p_nz,
+            q,
+            b,
+            cones,
+            solver: None,
+            settings: clarabel_settings(settings),
+        }
+    }
+}

@@ -454,8 +454,19 @@ impl Controller {
             });
         }
         let tol = self.settings.state_tolerance;
+        let beyond = |e: Error| match e {
+            Error::OutsideSet { name, set, reason } => Error::OutsideSet {
+                name,
+                set,
+                reason: format!(
+                    "{reason} (beyond state_tolerance = {tol:e}; closer states are projected \
+                     onto X∩E)"
+                ),
+            },
+            other => other,
+        };
         let ws = self.ocp.workspace();
-        ws.check_point(name, &x.xy(), tol)?;
+        ws.check_point(name, &x.xy(), tol).map_err(beyond)?;
         let c = self.ocp.target()[2];
         let mut shift = 0.0;
         // only headings outside E are shifted (a heading exactly at x3* ± pi stays as it is)
@@ -464,7 +475,7 @@ impl Controller {
             shift = 2.0 * PI * j;
         }
         let mut xs = State::new(x[0], x[1], x[2] - shift);
-        self.ocp.check_start(name, &xs, tol)?;
+        self.ocp.check_start(name, &xs, tol).map_err(beyond)?;
         let mut projection: f64 = 0.0;
         if ws.max_constraint(&xs.xy()) > SET_TOL {
             let p = ws.nearest_point(&xs.xy());

@@ -189,7 +189,8 @@ def test_robot_arbitrary_floats(
     try:
         r = bounded(tmpc.Robot, wheel_diameter=d, track_width=b, omega_max=w)
     except tmpc.TmpcError as e:
-        assert re.search(r"`(wheel_diameter|track_width|omega_max)`", str(e))
+        names = r"(wheel_diameter|track_width|omega_max)"
+        assert re.search(rf"`{names}(, {names})*`", str(e)), str(e)
         return
     for f, arg in ((r.wheel_speeds, [u1, u2]), (r.input_from_wheel_speeds, [u1, u2])):
         try:
@@ -320,3 +321,178 @@ def test_states_in_x_and_e_never_raise(
 
 
 _warm_ctrl = mk(horizon=3)
+
+
+# --- misread inputs, conversion errors and messages --------------------------------------------
+
+# array-likes that numpy would convert to floats but that are not arrays of real numbers
+MISREAD_STATES = {
+    "numeric-strings": ["0.5", "0.5", "0"],
+    "tuple-with-a-string": (0.5, "0.5", 0),
+    "numpy-str-entry": [np.str_("0.5"), 0.5, 0],
+    "bytes-entries": [b"1", b"1", b"0"],
+    "bytes": b"\x01\x01\x01",
+    "bytearray": bytearray(b"\x01\x01\x01"),
+    "str": "0.5",
+    "numpy-str-array": np.array(["0.5", "0.5", "0"]),
+    "numpy-bytes-array": np.array([b"1", b"1", b"0"]),
+    "numpy-object-strings": np.array(["0.5", "0.5", "0"], dtype=object),
+    "masked": np.ma.array([0.5, 0.5, 0.0], mask=[False, True, False]),
+    "masked-all": np.ma.masked_all(3),
+    "none-entry": [None, 0.0, 0.0],
+    "complex-entry": [0.5, 0.5j, 0.0],
+}
+
+
+@pytest.mark.parametrize("bad", MISREAD_STATES.values(), ids=MISREAD_STATES.keys())
+def test_misread_array_likes_are_rejected(bad: Any) -> None:
+    c = _warm_ctrl
+    for call, name in ((c.step, "x"), (c.solve, "x0"), (tmpc.xi, "x")):
+        args = (bad,) if call != tmpc.xi else (1.0, bad, [0.1, 0.2])
+        with pytest.raises(tmpc.TmpcError, match=f"`{name}`"):
+            call(*args)
+
+
+def test_misread_matrices_and_vertices_are_rejected() -> None:
+    sq = [["1", "0", "0"], ["0", "1", "0"], ["0", "0", "0.2"]]
+    with pytest.raises(tmpc.TmpcError, match="`Q`"):
+        mk(Q=sq)
+    with pytest.raises(tmpc.TmpcError, match="`R`"):
+        mk(R=np.ma.array(R, mask=[[False, False], [False, True]]))
+    with pytest.raises(tmpc.TmpcError, match="`vertices`"):
+        tmpc.Workspace.polygon([["0", "0"], ["1", "0"], ["0", "1"]])
+    with pytest.raises(tmpc.TmpcError, match="`b`"):
+        tmpc.Workspace.from_halfspaces([[1, 0], [0, 1], [-1, -1]], b"\x01\x01\x01")
+
+
+def test_numeric_array_likes_are_still_accepted() -> None:
+    from fractions import Fraction
+
+    ref = tmpc.xi(1.0, [0.5, -0.5, 0.0], [0.1, 0.2])
+    ok: Any
+    for ok in (
+        (0.5, -0.5, 0),
+        np.array([0.5, -0.5, 0.0], dtype=np.float32),
+        [np.float64(0.5), np.int64(0) - 0.5, False],
+        [Fraction(1, 2), Fraction(-1, 2), 0],  # objects with __float__
+        np.ma.array(
+            [0.5, -0.5, 0.0]
+        ),  # a masked array without masked entries: its data
+        np.array([0.5, -0.5, 0.0]).data,  # a memoryview: a typed buffer of doubles
+    ):
+        np.testing.assert_array_equal(tmpc.xi(1.0, ok, [0.1, 0.2]), ref)
+        _check_input(_warm_ctrl.step(ok))
+
+
+class _FloatRaises:
+    def __init__(self, exc: BaseException) -> None:
+        self.exc = exc
+
+    def __float__(self) -> float:
+        raise self.exc
+
+
+class _ArrayRaises:
+    def __init__(self, exc: BaseException) -> None:
+        self.exc = exc
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        raise self.exc
+
+
+@pytest.mark.parametrize(
+    "exc", [KeyboardInterrupt, MemoryError, SystemExit, RecursionError]
+)
+def test_other_errors_in_argument_conversion_propagate_unchanged(
+    exc: type[BaseException],
+) -> None:
+    c = _warm_ctrl
+    bad: Any
+    for bad in ([_FloatRaises(exc()), 0.0, 0.0], _ArrayRaises(exc())):
+        with pytest.raises(exc) as info:
+            c.step(bad)
+        assert type(info.value) is exc
+    with pytest.raises(exc):
+        mk(Q=[[_FloatRaises(exc()), 0, 0], [0, 1, 0], [0, 0, 1]])
+    with pytest.raises(exc):
+        tmpc.Workspace.polygon(_ArrayRaises(exc()))
+
+
+@pytest.mark.parametrize("exc", [TypeError, ValueError, OverflowError])
+def test_conversion_failures_name_the_argument(exc: type[BaseException]) -> None:
+    c = _warm_ctrl
+    bad: Any
+    for bad in ([_FloatRaises(exc("nope")), 0.0, 0.0], _ArrayRaises(exc("nope"))):
+        with pytest.raises(tmpc.TmpcError, match="`x`"):
+            c.step(bad)
+
+
+def test_messages_say_what_is_wrong() -> None:
+    none_entry: Any = [None, 0, 0]
+    with pytest.raises(tmpc.TmpcError, match=r"`x`: entry 0 is None, not a number"):
+        _warm_ctrl.step(none_entry)
+    with pytest.raises(
+        tmpc.TmpcError, match=r"`Q`: entry \(1, 1\) is None, not a number"
+    ):
+        mk(Q=[[1, 0, 0], [0, None, 0], [0, 0, 1]])
+    with pytest.raises(tmpc.TmpcError, match=r"`x`: entry 2 is a string"):
+        _warm_ctrl.step([0, 0, "0"])  # type: ignore[arg-type]
+    with pytest.raises(tmpc.TmpcError, match=r"`x`: entry 1 is not finite \(NaN\)"):
+        _warm_ctrl.step([0, nan, 0])
+    with pytest.raises(tmpc.TmpcError, match=r"`x`: entry 1 is masked"):
+        _warm_ctrl.step(np.ma.array([0.5, 0.5, 0.0], mask=[False, True, False]))
+    with pytest.raises(tmpc.TmpcError, match=r"`time_budget`: .*1 ns"):
+        mk(time_budget=1e-12)
+    mk(time_budget=1e-9)  # one nanosecond is the smallest budget
+
+
+def test_simulate_steps_are_bounded_before_the_controller_is_touched() -> None:
+    c = mk()
+    c.step([0.0, 0.0, 0.0])
+    for steps in (10**7 + 1, 10**10, 2**62, 2**70):
+        with pytest.raises(tmpc.TmpcError, match=r"`steps`.*10000000"):
+            tmpc.simulate(c, [0.0, 0.0, 0.0], steps=steps)
+    assert c.last_step is not None  # rejected before the warm start was reset
+
+
+def test_tolerance_keywords_default_to_the_core_settings() -> None:
+    import inspect
+
+    c = mk()
+    params = inspect.signature(tmpc.Controller).parameters
+    for name in ("state_tolerance", "nominal_tolerance", "accept_tolerance"):
+        assert getattr(c, name) == params[name].default, name
+    c2 = mk(state_tolerance=2e-6, nominal_tolerance=1e-9, accept_tolerance=2e-7)
+    assert (c2.state_tolerance, c2.nominal_tolerance, c2.accept_tolerance) == (
+        2e-6,
+        1e-9,
+        2e-7,
+    )
+    c2.step([0.0, 0.0, 0.0])
+    assert c2.last_step is not None and c2.last_step.projection == 0.0
+
+
+def test_a_state_just_outside_is_projected() -> None:
+    c = mk()
+    u = c.step([2.0 + 1e-7, 0.0, 0.0])
+    _check_input(u)
+    info = c.last_step
+    assert info is not None and 0.0 < info.projection <= c.state_tolerance
+    with pytest.raises(tmpc.TmpcError, match="`x`"):
+        mk(state_tolerance=1e-8).step([2.0 + 1e-7, 0.0, 0.0])
+
+
+def test_huge_workspace_inputs_are_rejected_at_once() -> None:
+    # a list of 1e7 vertices was converted (3 s with the GIL held, deaf to Ctrl-C) before the
+    # core's MAX_SIDES check; its length is checked first now
+    import time
+
+    big: Any = [[0.0, 0.0]] * 10**7
+    t = time.perf_counter()
+    with pytest.raises(tmpc.TmpcError, match="`vertices`: at most 256 vertices"):
+        tmpc.Workspace.polygon(big)
+    with pytest.raises(tmpc.TmpcError, match="`A`: at most 256 half-spaces"):
+        tmpc.Workspace.from_halfspaces(big, [1.0, 1.0, 1.0])
+    with pytest.raises(tmpc.TmpcError, match="`b`: at most 256 half-spaces"):
+        tmpc.Workspace.from_halfspaces([[1, 0], [0, 1], [-1, -1]], big)
+    assert time.perf_counter() - t < 0.5

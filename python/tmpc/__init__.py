@@ -36,6 +36,20 @@ Traceback (most recent call last):
 ...
 tmpc._core.TmpcError: invalid argument `track_width`: must be > 0, got -1
 
+A simulation that stops early (a rejected state, Ctrl-C) keeps its loop: the
+exception carries ``closed_loop`` (the steps done) and ``step`` (the one that
+failed):
+
+>>> try:
+...     tmpc.simulate(ctrl, [3.0, 0.0, 0.0], steps=5)   # x0 outside C
+... except tmpc.TmpcError as e:
+...     print(e.step, e.closed_loop.x.shape)
+0 (1, 3)
+
+Results are values: their arrays are read-only, and every class (controllers
+included, rebuilt from their settings with a cold warm start) pickles and
+copies, so ``spawn`` multiprocessing pools can send them.
+
 Submodules (imported on first use): :mod:`tmpc.paper` (the experiment of
 Section VI), :mod:`tmpc.plots` (its figures; needs matplotlib), :mod:`tmpc.cli`
 (``python -m tmpc``).

@@ -1,10 +1,17 @@
 """Type stubs of the compiled core ``tmpc._core`` (kept honest by ``python -m mypy.stubtest tmpc._core``).
 
 Array arguments accept any array-like of real numbers (lists, tuples, integer or float arrays,
-non-contiguous views); shapes and finiteness are checked and a violation raises
-:class:`TmpcError` naming the argument. Returned arrays are new float64 ndarrays; the array
-attributes of :class:`Solution`, :class:`StepInfo` and :class:`ClosedLoop` are created once,
-when the result is built (the same object on every access).
+non-contiguous views, masked arrays without masked entries); shapes and finiteness are checked
+and a violation raises :class:`TmpcError` naming the argument, as do ``str``/``bytes``/
+``bytearray``, string or ``None`` entries and masked entries. A ``TypeError``/``ValueError``/
+``OverflowError`` of the conversion becomes :class:`TmpcError`; other exceptions raised during
+it (``KeyboardInterrupt``, ``MemoryError``, ...) propagate unchanged.
+
+Arrays returned by calls are new, writable float64 ndarrays. Array attributes and properties
+are read-only: those of :class:`Solution`, :class:`StepInfo` and :class:`ClosedLoop` are created
+once, when the result is built (the same object on every access); those of :class:`Controller`
+and :class:`Workspace` are new on every access. Every class pickles (all protocols) and supports
+``copy.copy``/``copy.deepcopy``.
 """
 
 from typing import Literal, TypedDict, final
@@ -62,7 +69,10 @@ class _Maneuver(TypedDict):
 
 @final
 class Robot:
-    """Differential-drive robot: wheel diameter ``d``, track width ``b``, wheel speed limit."""
+    """Differential-drive robot: wheel diameter ``d``, track width ``b``, wheel speed limit.
+
+    Immutable; pickles and copies.
+    """
 
     def __new__(
         cls, wheel_diameter: float, track_width: float, omega_max: float
@@ -80,7 +90,11 @@ class Robot:
 
 @final
 class Workspace:
-    """Convex compact workspace ``C = {p : a_i . p <= b_i}`` (unit normals, CCW vertices)."""
+    """Convex compact workspace ``C = {p : a_i . p <= b_i}`` (unit normals, CCW vertices).
+
+    Immutable (read-only arrays); at most 256 sides (``MAX_SIDES``). Pickles and copies as
+    ``Workspace.polygon(vertices)``, which rebuilds it exactly.
+    """
 
     @staticmethod
     def box(xmin: float, xmax: float, ymin: float, ymax: float) -> Workspace: ...
@@ -102,7 +116,7 @@ class Workspace:
 
 @final
 class Solution:
-    """Result of :meth:`Controller.solve`."""
+    """Result of :meth:`Controller.solve` (immutable, read-only arrays; pickles and copies)."""
 
     @property
     def cost(self) -> float: ...
@@ -133,7 +147,7 @@ class Solution:
 
 @final
 class StepInfo:
-    """What the last :meth:`Controller.step` did."""
+    """What the last :meth:`Controller.step` did (immutable, read-only array; pickles)."""
 
     @property
     def u(self) -> _Array: ...
@@ -162,11 +176,19 @@ class StepInfo:
     @property
     def heading_shift(self) -> float: ...
     @property
+    def projection(self) -> float:
+        """Max-norm distance the measured state was moved onto X∩E (0 inside, at most
+        :attr:`Controller.state_tolerance`)."""
+    @property
     def beta_satisfies_theorem(self) -> bool: ...
 
 @final
 class ClosedLoop:
-    """Result of :func:`simulate` over K steps."""
+    """Result of :func:`simulate` over K steps (immutable, read-only arrays; pickles and copies).
+
+    A loop that stopped early (``closed_loop`` of an exception raised by :func:`simulate`) holds
+    the K steps done: ``x`` has K + 1 rows, ``value`` K entries, ``decrease_margin`` K - 1.
+    """
 
     @property
     def x(self) -> _Array: ...
@@ -195,7 +217,12 @@ class ClosedLoop:
 
 @final
 class Controller:
-    """The tailored MPC controller: OCP (18), its SQP solver and the feedback law (19)."""
+    """The tailored MPC controller: OCP (18), its SQP solver and the feedback law (19).
+
+    Pickles and copies: the copy is a new controller from the same arguments and settings, with
+    a cold warm start. A controller in use by another thread when the process forked raises
+    :class:`SolverError` in the child (create a new one there).
+    """
 
     def __new__(
         cls,
@@ -216,6 +243,9 @@ class Controller:
         hessian: _Hessian = "exact_augmented",
         multistart_threads: int = 1,
         qp_failure_period: int = 0,
+        state_tolerance: float = 1e-06,
+        nominal_tolerance: float = 1e-08,
+        accept_tolerance: float = 1e-07,
     ) -> Controller: ...
     @property
     def horizon(self) -> int: ...
@@ -250,6 +280,15 @@ class Controller:
     @property
     def hessian(self) -> _Hessian: ...
     @property
+    def state_tolerance(self) -> float:
+        """A measured state outside X∩E by at most this much is projected onto X∩E."""
+    @property
+    def nominal_tolerance(self) -> float:
+        """A measured state this close to the predicted one counts as nominal."""
+    @property
+    def accept_tolerance(self) -> float:
+        """Largest constraint violation accepted for an applied sequence."""
+    @property
     def last_step(self) -> StepInfo | None: ...
     def solve(self, x0: npt.ArrayLike) -> Solution:
         """Cold multistart solve of OCP (18) from ``x0``; releases the GIL."""
@@ -265,7 +304,13 @@ class Controller:
     ) -> tuple[float, float]: ...
 
 def simulate(ctrl: Controller, x0: npt.ArrayLike, steps: int = 60) -> ClosedLoop:
-    """Closed loop (20) from ``x0`` (resets the warm start first); releases the GIL."""
+    """Closed loop (20) from ``x0`` (resets the warm start first); releases the GIL.
+
+    ``steps`` lies in ``0 ..= 10_000_000``. When a step fails, the exception (:class:`TmpcError`,
+    :class:`SolverError`, or ``KeyboardInterrupt`` on Ctrl-C, checked about every 20 ms from the
+    main thread) has ``closed_loop`` (a :class:`ClosedLoop` of the steps done) and ``step`` (the
+    step that failed, 0 when ``x0`` is rejected).
+    """
 
 def xi(t: float, x: npt.ArrayLike, u: npt.ArrayLike) -> _Array:
     """(6)/(7): the state after time ``t`` under the constant input ``u``, shape (3,)."""

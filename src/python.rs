@@ -1906,6 +1906,47 @@ fn constants<'py>(
     constants_dict(py, &k, None)
 }
 
+/// The parameters of a named setup, defined once in the Rust core (``OcpSpec::paper`` and
+/// ``OcpSpec::pentagon``): ``"paper"`` is Section VI of the paper (d = b = 0.1 m,
+/// omega_max = 5 rad/s, dt = 0.5 s, C = [-2, 2]^2, x* = (1.5, 1.5, 0), eta = 0.75,
+/// Q = diag(1, 1, 0.2), R = diag(1.5, 0.5), beta = 10); ``"pentagon"`` is the studies' second
+/// setup (d = 0.15 m, b = 0.3 m, omega_max = 8 rad/s, dt = 0.3 s, eta = 0.6, a convex pentagon,
+/// x* = (0.5, 0.5, pi/4), Q = diag(1, 2, 0.3), R = diag(1, 0.2), beta = 20).
+///
+/// Returns a dict with ``wheel_diameter``, ``track_width``, ``omega_max`` (floats),
+/// ``vertices`` (``(n, 2)``, counter-clockwise), ``target`` (``(3,)``), ``dt``, ``eta``,
+/// ``beta`` (floats), ``Q`` (``(3, 3)``) and ``R`` (``(2, 2)``): the keyword arguments of
+/// :class:`Robot` and :class:`Controller`.
+#[pyfunction]
+fn setup<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyDict>> {
+    let spec = match name {
+        "paper" => OcpSpec::paper(1),
+        "pentagon" => OcpSpec::pentagon(1),
+        other => {
+            return Err(invalid(
+                "name",
+                format!("unknown setup {other:?} (known: \"paper\", \"pentagon\")"),
+            ))
+        }
+    };
+    let d = PyDict::new(py);
+    d.set_item("wheel_diameter", spec.robot.wheel_diameter())?;
+    d.set_item("track_width", spec.robot.track_width())?;
+    d.set_item("omega_max", spec.robot.omega_max())?;
+    let v = spec.workspace.vertices();
+    d.set_item(
+        "vertices",
+        rows_to_array(py, v.iter().map(|p| [p[0], p[1]])),
+    )?;
+    d.set_item("target", arr1(py, spec.target.as_slice()))?;
+    d.set_item("dt", spec.dt)?;
+    d.set_item("eta", spec.eta)?;
+    d.set_item("beta", spec.beta)?;
+    d.set_item("Q", matrix_array(py, &spec.q))?;
+    d.set_item("R", matrix_array(py, &spec.r))?;
+    Ok(d)
+}
+
 /// The compiled core of tmpc; use the :mod:`tmpc` package.
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -1926,5 +1967,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(stage_cost, m)?)?;
     m.add_function(wrap_pyfunction!(maneuvers, m)?)?;
     m.add_function(wrap_pyfunction!(constants, m)?)?;
+    m.add_function(wrap_pyfunction!(setup, m)?)?;
     Ok(())
 }

@@ -827,3 +827,29 @@ def test_constants_of_section_vi(ctrl5: tmpc.Controller) -> None:
     for key in ("r", "q", "beta_min", "q_any_target", "beta_min_any_target"):
         assert dict(kc)[key] == dict(k)[key], key
     assert controller(1, beta=290.0).constants()["beta_satisfies_theorem"] is True
+
+
+def test_the_named_setups_are_the_papers_and_the_pentagon() -> None:
+    """``tmpc.setup`` (the one definition, in the Rust core) against the numbers of Section VI
+    as printed in the paper, and the pentagon of the studies."""
+    p = tmpc.setup("paper")
+    assert (p["wheel_diameter"], p["track_width"], p["omega_max"]) == (D, B, OMEGA_MAX)
+    assert (p["dt"], p["eta"], p["beta"]) == (DT, ETA, BETA)
+    np.testing.assert_array_equal(p["Q"], Q)
+    np.testing.assert_array_equal(p["R"], R)
+    np.testing.assert_array_equal(p["target"], TARGET)
+    # C = {p : ||p||_inf <= 2}, counter-clockwise from (-2, -2)
+    np.testing.assert_array_equal(p["vertices"], [[-2, -2], [2, -2], [2, 2], [-2, 2]])
+    q = tmpc.setup("pentagon")
+    np.testing.assert_array_equal(
+        q["vertices"], [[-3, -1], [1, -1], [1.5, 0.8], [0, 2], [-3, 1.5]]
+    )
+    assert q["target"][2] == math.pi / 4
+    # the dict builds a controller as it is
+    kw = dict(p)
+    rob = tmpc.Robot(kw.pop("wheel_diameter"), kw.pop("track_width"), kw.pop("omega_max"))
+    ws = tmpc.Workspace.polygon(kw.pop("vertices"))
+    ctrl = tmpc.Controller(rob, ws, horizon=1, **kw)
+    assert ctrl.constants()["beta_min"] == pytest.approx(284.5, abs=0.1)
+    with pytest.raises(tmpc.TmpcError, match="name"):
+        tmpc.setup("hexagon")

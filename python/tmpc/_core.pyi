@@ -37,6 +37,7 @@ __all__ = [
     "constants",
     "discretize",
     "maneuvers",
+    "setup",
     "simulate",
     "stage_cost",
     "xi",
@@ -56,6 +57,18 @@ class _Constants(TypedDict):
     beta_min: float
     q_any_target: float
     beta_min_any_target: float
+
+class _Setup(TypedDict):
+    wheel_diameter: float
+    track_width: float
+    omega_max: float
+    vertices: npt.NDArray[np.float64]
+    target: npt.NDArray[np.float64]
+    dt: float
+    eta: float
+    beta: float
+    Q: npt.NDArray[np.float64]
+    R: npt.NDArray[np.float64]
 
 class _ControllerConstants(_Constants):
     beta_satisfies_theorem: bool
@@ -352,3 +365,7 @@ def constants(
     R: npt.ArrayLike,
 ) -> _Constants:
     """``r``, ``q`` of (21), ``beta_min = q / r`` and the worst case over all targets in C."""
+
+def setup(name: str) -> _Setup:
+    """The parameters of a named setup (``"paper"``: Section VI; ``"pentagon"``: the studies'
+    second setup), defined once in the Rust core: the keyword arguments of Robot and Controller."""

@@ -507,7 +507,11 @@ impl Controller {
         Ok(sol)
     }
 
-    /// Initial guesses of the multistart from `x` (in the OCP frame), each feasible.
+    /// Initial guesses of the multistart from `x` (in the OCP frame): every Lemma 2 variant of
+    /// the guess (24) (feasible by construction), the path-following guesses (feasible: they
+    /// end with a Lemma 2 maneuver and are kept only if admissible), the spread guesses and the
+    /// seeded random perturbations (starting points only, not necessarily feasible). Only
+    /// admissible sequences can win the multistart.
     pub fn initial_guesses(&self, x: &State) -> Result<Vec<Vec<Input>>> {
         let ocp = &self.ocp;
         let n = ocp.horizon();
@@ -678,17 +682,47 @@ impl Controller {
         best.map(|(_, c)| c)
     }
 
+    /// The cold solve: phase 1 runs every start with a short iteration cap, phase 2 continues
+    /// the most promising unfinished runs, and the best result is polished from small
+    /// perturbations. Every admissible result and guess competes; the cheapest wins.
     fn multistart(&mut self, x: &State) -> Result<Solution> {
         let start = Instant::now();
         let guesses = self.initial_guesses(x)?;
-        let mut best: Option<Candidate> = None;
-        let mut converged = 0;
-        let mut total_iterations = 0;
-        let tol = self.settings.accept_tolerance;
-        // phase 1: every start with a short iteration cap, on `multistart_threads` threads; the
-        // runs are independent and merged in guess order, so the result does not depend on the
-        // number of threads
-        let cap = self.settings.multistart_iterations;
+        let mut search = Search::new(self.settings.accept_tolerance);
+        let runs = self.phase_one(x, &guesses)?;
+        for (i, run) in runs {
+            search.merge_start(i, run?, &guesses[i]);
+        }
+        self.continue_unfinished(x, &mut search);
+        self.polish(x, &mut search);
+        let best = search.best.ok_or_else(|| {
+            Error::NoAdmissibleInput("no feasible sequence found from any start".into())
+        })?;
+        let (_, states) = self.ocp.evaluate(x, &best.inputs)?;
+        Ok(Solution {
+            inputs: best.inputs,
+            states,
+            cost: best.eval.cost,
+            max_violation: best.eval.max_violation,
+            sqp: best.report,
+            starts: guesses.len(),
+            converged_starts: search.converged,
+            total_iterations: search.total_iterations,
+            solve_time: start.elapsed(),
+            heading_shift: 0.0,
+            from_guess: best.from_guess,
+        })
+    }
+
+    /// Phase 1: every start with the iteration cap `multistart_iterations`, on
+    /// `multistart_threads` threads (at most the machine's parallelism); the runs are
+    /// independent and returned in guess order, so the result does not depend on the number of
+    /// threads.
+    fn phase_one(
+        &mut self,
+        x: &State,
+        guesses: &[Vec<Input>],
+    ) -> Result<Vec<(usize, Result<StartRun>)>> {
         let parallel = std::thread::available_parallelism().map_or(1, |n| n.get());
         let threads = self
             .settings
@@ -697,7 +731,10 @@ impl Controller {
             .min(guesses.len())
             .max(1);
         let deadline = self.deadline;
-        let limits = RunLimits { cap, deadline };
+        let limits = RunLimits {
+            cap: self.settings.multistart_iterations,
+            deadline,
+        };
         while self.helpers.len() + 1 < threads {
             self.helpers
                 .push(SqpSolver::new(&self.ocp, self.settings.sqp)?);
@@ -707,136 +744,105 @@ impl Controller {
         }
         // thread t runs the guesses t, t + threads, ...: the helpers on spawned threads, the
         // controller's own solver on this one (with one thread nothing is spawned)
-        let mut runs = {
-            let (ocp, guesses, solver) = (&self.ocp, &guesses, &mut self.solver);
-            let helpers = &mut self.helpers[..threads - 1];
-            std::thread::scope(|scope| {
-                let handles: Vec<_> = helpers
-                    .iter_mut()
-                    .enumerate()
-                    .map(|(h, s)| {
-                        scope.spawn(move || run_starts(s, ocp, x, guesses, h + 1, threads, limits))
-                    })
-                    .collect();
-                let mut runs = run_starts(solver, ocp, x, guesses, 0, threads, limits);
-                for h in handles {
-                    runs.extend(h.join().expect("a multistart thread panicked"));
+        let (ocp, solver) = (&self.ocp, &mut self.solver);
+        let helpers = &mut self.helpers[..threads - 1];
+        let mut runs = std::thread::scope(|scope| {
+            let handles: Vec<_> = helpers
+                .iter_mut()
+                .enumerate()
+                .map(|(h, s)| {
+                    scope.spawn(move || run_starts(s, ocp, x, guesses, h + 1, threads, limits))
+                })
+                .collect();
+            let mut runs = run_starts(solver, ocp, x, guesses, 0, threads, limits);
+            for h in handles {
+                match h.join() {
+                    Ok(r) => runs.extend(r),
+                    Err(_) => {
+                        return Err(Error::NoAdmissibleInput(
+                            "internal error: a multistart thread panicked".into(),
+                        ))
+                    }
                 }
-                runs
-            })
-        };
+            }
+            Ok(runs)
+        })?;
         runs.sort_by_key(|(i, _)| *i);
-        // the guess whose SQP run is the best so far (None: the best is a guess or a later run)
-        let mut best_run: Option<usize> = None;
-        let mut unfinished: Vec<(f64, usize, Vec<Input>, Vec<State>)> = Vec::new();
-        for (i, run) in runs {
-            let run = run?;
-            let g = &guesses[i];
-            let rep = run.report;
-            total_iterations += rep.iterations;
-            if rep.status == SqpStatus::Converged {
-                converged += 1;
-            }
-            if better(&run.result, &best, tol) {
-                best = Some((run.result, run.inputs.clone(), rep, false));
-                best_run = Some(i);
-            }
-            // a feasible guess is itself a candidate (the fallback of the fallback)
-            if better(&run.guess, &best, tol) {
-                best = Some((run.guess, g.clone(), rep, true));
-                best_run = None;
-            }
-            if rep.status == SqpStatus::IterationLimit
-                && rep.max_violation <= UNFINISHED_MAX_VIOLATION
-            {
-                // ranked by the cost of the rollout, the measure `best` uses
-                unfinished.push((run.result.cost, i, run.inputs, run.states));
-            }
-        }
-        // phase 2: continue the most promising unfinished runs (no more expensive than the best
-        // so far: the best itself may be an unfinished run, and it is then finished)
-        unfinished.sort_by(|a, b| a.0.total_cmp(&b.0));
-        for (cost, i, u, xs) in unfinished.iter().take(MULTISTART_CONTINUED) {
-            if past(deadline) || best.as_ref().is_some_and(|(b, _, _, _)| *cost > b.cost) {
+        Ok(runs)
+    }
+
+    /// Phase 2: continue the most promising unfinished runs (no more expensive than the best so
+    /// far: the best itself may be an unfinished run, and it is then finished).
+    fn continue_unfinished(&mut self, x: &State, search: &mut Search) {
+        let tol = search.tol;
+        let mut unfinished = std::mem::take(&mut search.unfinished);
+        unfinished.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        for run in unfinished.iter().take(MULTISTART_CONTINUED) {
+            if past(self.deadline) || search.best.as_ref().is_some_and(|b| run.cost > b.eval.cost) {
                 break;
             }
             // the unfinished run that is the best so far: its converged continuation replaces it
             // even if a little more expensive (it is the same local solution, now feasible to
             // the SQP tolerance instead of only to the accept tolerance)
-            let finishing_best = best_run == Some(*i);
+            let finishing_best = search.best_run == Some(run.guess);
             let rep = self.solver.run(
                 x,
-                u,
-                Some(xs),
+                &run.inputs,
+                Some(&run.states),
                 self.settings.sqp.max_iterations,
                 WarmMultipliers::Zero,
             );
-            total_iterations += rep.iterations;
+            search.total_iterations += rep.iterations;
             let e = self
                 .ocp
                 .rollout_eval(x, self.solver.inputs(), &mut self.trial_x);
             let refines_best = finishing_best
                 && rep.status == SqpStatus::Converged
                 && admissible(&e, tol)
-                && best.as_ref().is_some_and(|(b, _, _, _)| {
-                    e.cost <= b.cost + CONTINUATION_COST_SLACK * b.cost.abs().max(1.0)
+                && search.best.as_ref().is_some_and(|b| {
+                    e.cost <= b.eval.cost + CONTINUATION_COST_SLACK * b.eval.cost.abs().max(1.0)
                 });
-            if refines_best || better(&e, &best, tol) {
-                best = Some((e, self.solver.inputs().to_vec(), rep, false));
-                best_run = None;
+            if refines_best || search.better(&e) {
+                search.best = Some(Candidate::run(e, self.solver.inputs(), rep));
+                search.best_run = None;
             }
         }
-        // polish: small seeded perturbations of the best result, re-solved, to leave saddle
-        // points and slowly converging stretches of the best basin
-        if let Some((_, base, _, _)) = best.as_ref() {
-            let base = base.clone();
-            let uset = self.ocp.input_set();
-            let turn = self.ocp.turn_rate_set().max_turn_rate();
-            let (s1, s2) = (
-                MULTISTART_POLISH_NOISE * 0.5 * uset.limit(),
-                MULTISTART_POLISH_NOISE * turn.min(uset.limit() / uset.track_width()),
+    }
+
+    /// Polish: small seeded perturbations of the best result, re-solved, to leave saddle points
+    /// and slowly converging stretches of the best basin.
+    fn polish(&mut self, x: &State, search: &mut Search) {
+        let Some(base) = search.best.as_ref().map(|b| b.inputs.clone()) else {
+            return;
+        };
+        let uset = self.ocp.input_set();
+        let turn = self.ocp.turn_rate_set().max_turn_rate();
+        let (s1, s2) = (
+            MULTISTART_POLISH_NOISE * 0.5 * uset.limit(),
+            MULTISTART_POLISH_NOISE * turn.min(uset.limit() / uset.track_width()),
+        );
+        let mut rng = SplitMix64::new(self.settings.multistart_seed.rotate_left(7) ^ state_seed(x));
+        for _ in 0..self.settings.multistart_polish {
+            if past(self.deadline) {
+                break;
+            }
+            let mut g = base.clone();
+            rng.perturb(&mut g, s1, s2, turn);
+            let rep = self.solver.run(
+                x,
+                &g,
+                None,
+                self.settings.sqp.max_iterations,
+                WarmMultipliers::Zero,
             );
-            let mut rng =
-                SplitMix64::new(self.settings.multistart_seed.rotate_left(7) ^ state_seed(x));
-            for _ in 0..self.settings.multistart_polish {
-                if past(deadline) {
-                    break;
-                }
-                let mut g = base.clone();
-                rng.perturb(&mut g, s1, s2, turn);
-                let rep = self.solver.run(
-                    x,
-                    &g,
-                    None,
-                    self.settings.sqp.max_iterations,
-                    WarmMultipliers::Zero,
-                );
-                total_iterations += rep.iterations;
-                let e = self
-                    .ocp
-                    .rollout_eval(x, self.solver.inputs(), &mut self.trial_x);
-                if better(&e, &best, tol) {
-                    best = Some((e, self.solver.inputs().to_vec(), rep, false));
-                }
+            search.total_iterations += rep.iterations;
+            let e = self
+                .ocp
+                .rollout_eval(x, self.solver.inputs(), &mut self.trial_x);
+            if search.better(&e) {
+                search.best = Some(Candidate::run(e, self.solver.inputs(), rep));
             }
         }
-        let (e, inputs, rep, from_guess) = best.ok_or_else(|| {
-            Error::NoAdmissibleInput("no feasible sequence found from any start".into())
-        })?;
-        let (_, states) = self.ocp.evaluate(x, &inputs)?;
-        Ok(Solution {
-            inputs,
-            states,
-            cost: e.cost,
-            max_violation: e.max_violation,
-            sqp: rep,
-            starts: guesses.len(),
-            converged_starts: converged,
-            total_iterations,
-            solve_time: start.elapsed(),
-            heading_shift: 0.0,
-            from_guess,
-        })
     }
 
     /// Build the shifted candidate of Theorem 6 from the current plan into `cand_u`.
@@ -916,39 +922,59 @@ impl Controller {
         // a failed step leaves no report behind
         self.last = None;
         let (xs, shift, projection) = self.normalize("x", x)?;
-        let tol = self.settings.accept_tolerance;
-        let beta_ok = self.constants.beta_satisfies_theorem(self.ocp.spec().beta);
         // previous plan, expressed in the current heading frame
         let nominal = self.have_plan && {
             let mut pred = self.plan_x[1];
             pred[2] += self.plan_shift - shift;
             (pred - xs).amax() <= self.settings.nominal_tolerance
         };
-        if !self.have_plan {
-            let sol = self.multistart(&xs)?;
-            self.plan_u.copy_from_slice(&sol.inputs);
-            self.plan_x.copy_from_slice(&sol.states);
-            self.plan_shift = shift;
-            self.have_plan = true;
-            let rep = StepReport {
-                input: sol.inputs[0],
-                value: sol.cost,
-                candidate_cost: sol.cost,
-                path: StepPath::Cold,
-                nominal: false,
-                sqp: sol.sqp,
-                max_violation: sol.max_violation,
-                heading_shift: shift,
-                projection,
-                solve_time: start.elapsed(),
-                beta_satisfies_theorem: beta_ok,
-            };
-            self.last = Some(rep);
-            return Ok(rep);
-        }
-        let cand = self.certified_candidate(&xs, nominal)?;
-        // warm start: the candidate when nominal, otherwise the previous plan shifted by one
-        let rep = if nominal {
+        let mut report = if self.have_plan {
+            let cand = self.certified_candidate(&xs, nominal)?;
+            let rep = self.warm_solve(&xs, nominal);
+            self.apply_warm(&xs, nominal, &cand, rep)
+        } else {
+            self.apply_cold(&xs)?
+        };
+        self.plan_shift = shift;
+        self.have_plan = true;
+        report.heading_shift = shift;
+        report.projection = projection;
+        report.solve_time = start.elapsed();
+        self.last = Some(report);
+        Ok(report)
+    }
+
+    /// A cold step: the multistart's solution becomes the plan.
+    fn apply_cold(&mut self, xs: &State) -> Result<StepReport> {
+        let sol = self.multistart(xs)?;
+        self.plan_u.copy_from_slice(&sol.inputs);
+        self.plan_x.copy_from_slice(&sol.states);
+        Ok(StepReport {
+            input: sol.inputs[0],
+            value: sol.cost,
+            candidate_cost: sol.cost,
+            path: StepPath::Cold,
+            nominal: false,
+            sqp: sol.sqp,
+            max_violation: sol.max_violation,
+            heading_shift: 0.0,
+            projection: 0.0,
+            solve_time: Duration::ZERO,
+            beta_satisfies_theorem: self.beta_ok(),
+        })
+    }
+
+    /// Whether `beta >= q/r` (Lemma 5 / Theorem 6).
+    fn beta_ok(&self) -> bool {
+        self.constants.beta_satisfies_theorem(self.ocp.spec().beta)
+    }
+
+    /// The warm SQP solve of a step: from the candidate (plus the previous step's correction,
+    /// with the predicted warm start) when nominal, otherwise from the previous plan shifted by
+    /// one step.
+    fn warm_solve(&mut self, xs: &State, nominal: bool) -> SqpReport {
+        let cap = self.settings.warm_max_iterations;
+        if nominal {
             let predict = self.settings.warm_start_prediction && self.have_corr;
             self.guess_u.copy_from_slice(&self.cand_u);
             self.guess_x.copy_from_slice(&self.cand_x);
@@ -960,35 +986,36 @@ impl Controller {
                     *g += c;
                 }
             }
-            self.solver.run(
-                &xs,
-                &self.guess_u,
-                Some(&self.guess_x),
-                self.settings.warm_max_iterations,
-                if predict {
-                    WarmMultipliers::Predicted
-                } else {
-                    WarmMultipliers::Shifted
-                },
-            )
+            let multipliers = if predict {
+                WarmMultipliers::Predicted
+            } else {
+                WarmMultipliers::Shifted
+            };
+            self.solver
+                .run(xs, &self.guess_u, Some(&self.guess_x), cap, multipliers)
         } else {
             let m = self.ocp.steps();
-            let mut warm = self.plan_u.clone();
-            warm.rotate_left(1);
-            warm[m - 1] = Input::zeros();
-            self.solver.run(
-                &xs,
-                &warm,
-                None,
-                self.settings.warm_max_iterations,
-                WarmMultipliers::Zero,
-            )
-        };
+            self.guess_u[..m - 1].copy_from_slice(&self.plan_u[1..]);
+            self.guess_u[m - 1] = Input::zeros();
+            self.solver
+                .run(xs, &self.guess_u, None, cap, WarmMultipliers::Zero)
+        }
+    }
+
+    /// Apply the SQP result if it is admissible and cheaper than the candidate (or converged and
+    /// not more expensive), else the candidate; record the correction that predicts the next
+    /// step's warm start.
+    fn apply_warm(
+        &mut self,
+        xs: &State,
+        nominal: bool,
+        cand: &SequenceEval,
+        rep: SqpReport,
+    ) -> StepReport {
         let e = self
             .ocp
-            .rollout_eval(&xs, self.solver.inputs(), &mut self.trial_x);
-        // the SQP result is applied when feasible and cheaper (or converged and not more expensive)
-        let use_sqp = admissible(&e, tol)
+            .rollout_eval(xs, self.solver.inputs(), &mut self.trial_x);
+        let use_sqp = admissible(&e, self.settings.accept_tolerance)
             && (e.cost < cand.cost || (rep.status == SqpStatus::Converged && e.cost <= cand.cost));
         // the correction of this step predicts the next one (only from a converged nominal solve)
         self.have_corr = nominal && use_sqp && rep.status == SqpStatus::Converged;
@@ -1009,8 +1036,7 @@ impl Controller {
             self.plan_x.copy_from_slice(&self.cand_x);
             (StepPath::Fallback, cand.cost, cand.max_violation)
         };
-        self.plan_shift = shift;
-        let report = StepReport {
+        StepReport {
             input: self.plan_u[0],
             value,
             candidate_cost: cand.cost,
@@ -1018,13 +1044,11 @@ impl Controller {
             nominal,
             sqp: rep,
             max_violation: viol,
-            heading_shift: shift,
-            projection,
-            solve_time: start.elapsed(),
-            beta_satisfies_theorem: beta_ok,
-        };
-        self.last = Some(report);
-        Ok(report)
+            heading_shift: 0.0,
+            projection: 0.0,
+            solve_time: Duration::ZERO,
+            beta_satisfies_theorem: self.beta_ok(),
+        }
     }
 }
 
@@ -1114,12 +1138,97 @@ fn segments(m: &Maneuver, dt: f64) -> Vec<(bool, f64)> {
 /// speed and turn rate of U∩D).
 pub(crate) const MULTISTART_NOISE: f64 = 0.5;
 
-/// A multistart candidate: rollout evaluation, inputs, SQP report, whether it is a guess.
-type Candidate = (SequenceEval, Vec<Input>, SqpReport, bool);
+/// A multistart candidate: the rollout of its inputs, the inputs, the SQP report of the run that
+/// produced it, and whether it is an initial guess itself (feasible by construction).
+struct Candidate {
+    eval: SequenceEval,
+    inputs: Vec<Input>,
+    report: SqpReport,
+    from_guess: bool,
+}
 
-/// Whether `e` is feasible (to `tol`) and cheaper than the best candidate so far.
-fn better(e: &SequenceEval, best: &Option<Candidate>, tol: f64) -> bool {
-    admissible(e, tol) && best.as_ref().is_none_or(|(b, _, _, _)| e.cost < b.cost)
+impl Candidate {
+    /// The result of an SQP run.
+    fn run(eval: SequenceEval, inputs: &[Input], report: SqpReport) -> Self {
+        Self {
+            eval,
+            inputs: inputs.to_vec(),
+            report,
+            from_guess: false,
+        }
+    }
+}
+
+/// A phase-1 run stopped at its iteration cap, kept for phase 2.
+struct Unfinished {
+    /// Cost of its rollout (the measure the candidates are ranked by).
+    cost: f64,
+    /// Index of the guess it started from.
+    guess: usize,
+    inputs: Vec<Input>,
+    states: Vec<State>,
+}
+
+/// The state of a multistart: the best candidate so far, which guess's run it is (None: a guess
+/// or a later run), the unfinished runs, and counts.
+struct Search {
+    tol: f64,
+    best: Option<Candidate>,
+    best_run: Option<usize>,
+    unfinished: Vec<Unfinished>,
+    converged: usize,
+    total_iterations: usize,
+}
+
+impl Search {
+    fn new(tol: f64) -> Self {
+        Self {
+            tol,
+            best: None,
+            best_run: None,
+            unfinished: Vec::new(),
+            converged: 0,
+            total_iterations: 0,
+        }
+    }
+
+    /// Whether `e` is admissible (to `tol`) and cheaper than the best candidate so far.
+    fn better(&self, e: &SequenceEval) -> bool {
+        admissible(e, self.tol) && self.best.as_ref().is_none_or(|b| e.cost < b.eval.cost)
+    }
+
+    /// Merge the phase-1 run of guess `i`: its result and the guess itself compete, and a run
+    /// stopped at its cap close to feasibility is kept for phase 2.
+    fn merge_start(&mut self, i: usize, run: StartRun, guess: &[Input]) {
+        let rep = run.report;
+        self.total_iterations += rep.iterations;
+        if rep.status == SqpStatus::Converged {
+            self.converged += 1;
+        }
+        if self.better(&run.result) {
+            self.best = Some(Candidate::run(run.result, &run.inputs, rep));
+            self.best_run = Some(i);
+        }
+        // a feasible guess is itself a candidate (the fallback of the fallback)
+        if self.better(&run.guess) {
+            self.best = Some(Candidate {
+                eval: run.guess,
+                inputs: guess.to_vec(),
+                report: rep,
+                from_guess: true,
+            });
+            self.best_run = None;
+        }
+        if rep.status == SqpStatus::IterationLimit && rep.max_violation <= UNFINISHED_MAX_VIOLATION
+        {
+            self.unfinished.push(Unfinished {
+                cost: run.result.cost,
+                guess: i,
+                inputs: run.inputs,
+                states: run.states,
+            });
+        }
+    }
 }
 
 /// Whether a rolled-out sequence may be applied: the inequality constraints (input sets, X∩E,
@@ -1142,7 +1251,10 @@ pub(crate) const MULTISTART_CONTINUED: usize = 3;
 pub const MAX_STATE_HEADING: f64 = 1e9;
 
 /// A seed from a state rounded to 1e-9, so that states that differ by rounding only (e.g. after
-/// the heading shift of Remark 3) get the same multistart.
+/// the heading shift of Remark 3) get the same polishing perturbations. (The phase-1
+/// perturbations are seeded by the exact bits of the state: deterministic for a given state, but
+/// different for states that differ in the last bit; kept so, because changing it would change
+/// every cold solution.)
 fn state_seed(x: &State) -> u64 {
     let q = |v: f64| ((v * 1e9).round() as i64) as u64;
     q(x[0]) ^ q(x[1]).rotate_left(21) ^ q(x[2]).rotate_left(42)

@@ -1,0 +1,521 @@
+//! `Controller`: the core controller behind a lock that knows its owner (threads, signal
+//! handlers, `fork()`).
+
+use super::*;
+
+/// The tailored MPC controller: OCP (18), its SQP solver and the feedback law (19) with warm
+/// start and certified fallback. Pickles and copies: the copy is a new controller built from the
+/// same arguments and settings, with a cold warm start.
+#[pyclass(module = "tmpc._core", name = "Controller", frozen)]
+pub struct PyController {
+    /// The stateful controller; locked (with the GIL released) by every call that uses it.
+    pub(super) inner: Mutex<Controller>,
+    /// Process id of the process whose thread holds `inner` (0: not held). Set right after
+    /// locking and cleared right before unlocking: after a `fork()`, a lock held by a thread of
+    /// the parent (which does not exist in the child) is recognized instead of waited for.
+    pub(super) owner: AtomicU32,
+    /// An immutable copy of the OCP for the read-only queries.
+    pub(super) ocp: Ocp,
+    pub(super) settings: ControllerSettings,
+    /// `time_budget` as given (seconds), for pickling.
+    pub(super) time_budget: Option<f64>,
+    pub(super) constants: Constants,
+}
+
+thread_local! {
+    /// The controllers (by address) whose lock this thread holds.
+    static HELD: RefCell<Vec<usize>> = const { RefCell::new(Vec::new()) };
+}
+
+/// The locked controller (see [`PyController::lock`]).
+pub(super) struct Locked<'a> {
+    pub(super) guard: MutexGuard<'a, Controller>,
+    pub(super) owner: &'a AtomicU32,
+    pub(super) key: usize,
+}
+
+impl Drop for Locked<'_> {
+    fn drop(&mut self) {
+        // before `guard` unlocks (fields are dropped after `drop`)
+        self.owner.store(0, Ordering::SeqCst);
+        let key = self.key;
+        HELD.with(|h| h.borrow_mut().retain(|&k| k != key));
+    }
+}
+
+impl std::ops::Deref for Locked<'_> {
+    type Target = Controller;
+    fn deref(&self) -> &Controller {
+        &self.guard
+    }
+}
+
+impl std::ops::DerefMut for Locked<'_> {
+    fn deref_mut(&mut self) -> &mut Controller {
+        &mut self.guard
+    }
+}
+
+/// How long a lock that is held but has no owner recorded is waited for before it counts as
+/// left behind by a `fork()` (a live holder records itself within nanoseconds).
+pub(super) const UNOWNED_LOCK_PATIENCE: Duration = Duration::from_secs(1);
+
+/// How often a long simulation checks for Ctrl-C (and other signals) [wall time].
+pub(super) const SIGNAL_CHECK_PERIOD: Duration = Duration::from_millis(20);
+
+pub(super) fn reentrant_error() -> PyErr {
+    SolverError::new_err(
+        "the controller is already in use by this thread: a signal handler called it during \
+         simulate (it would wait for itself forever); use it after simulate returns",
+    )
+}
+
+pub(super) fn forked_error() -> PyErr {
+    SolverError::new_err(
+        "the controller was in use by another thread when this process was forked: fork() \
+         copies its lock but not the thread that held it, so the controller is unusable in this \
+         process; create a new controller in the child process",
+    )
+}
+
+impl PyController {
+    /// Lock the controller. Call without the GIL: the lock may be held by a solve in another
+    /// thread, which is waited for. A lock held by a thread of the parent process at a
+    /// `fork()` raises `SolverError` instead of deadlocking, and so does a call from the thread
+    /// that holds the lock (a Python signal handler run by the Ctrl-C check of `simulate`).
+    pub(super) fn lock<'a>(&'a self) -> PyResult<Locked<'a>> {
+        let me = std::process::id();
+        let key = self as *const Self as usize;
+        if HELD.with(|h| h.borrow().contains(&key)) {
+            return Err(reentrant_error());
+        }
+        let owner = &self.owner;
+        let locked = |guard: MutexGuard<'a, Controller>| {
+            owner.store(me, Ordering::SeqCst);
+            HELD.with(|h| h.borrow_mut().push(key));
+            Locked { guard, owner, key }
+        };
+        let mut unowned_since: Option<Instant> = None;
+        loop {
+            match self.inner.try_lock() {
+                Ok(g) => return Ok(locked(g)),
+                Err(TryLockError::Poisoned(p)) => return Ok(locked(p.into_inner())),
+                Err(TryLockError::WouldBlock) => {}
+            }
+            match self.owner.load(Ordering::SeqCst) {
+                // a thread of this process holds it: wait for it
+                o if o == me => {
+                    return Ok(locked(
+                        self.inner.lock().unwrap_or_else(PoisonError::into_inner),
+                    ))
+                }
+                // the holder is between locking and recording itself (or between clearing and
+                // unlocking); only a holder that vanished in that window stays unrecorded
+                0 => {
+                    let since = *unowned_since.get_or_insert_with(Instant::now);
+                    if since.elapsed() > UNOWNED_LOCK_PATIENCE {
+                        return Err(forked_error());
+                    }
+                    std::thread::sleep(Duration::from_micros(50));
+                }
+                // held by a thread of another process: this is a forked child
+                _ => return Err(forked_error()),
+            }
+        }
+    }
+
+    /// Lock the controller and run `f` guarded. Call without the GIL (see [`Self::lock`]). After
+    /// a panic the warm start is dropped.
+    pub(super) fn with_inner<T>(
+        &self,
+        f: impl FnOnce(&mut Controller) -> crate::Result<T>,
+    ) -> PyResult<T> {
+        let mut guard = self.lock()?;
+        let out = catch(|| f(&mut guard));
+        if out.is_err() {
+            // a panic may have left the warm start half-updated
+            guard.reset();
+        }
+        finish(out)
+    }
+}
+
+pub(super) fn parse_hessian(h: &str) -> PyResult<HessianMode> {
+    HESSIAN_NAMES
+        .iter()
+        .find(|(_, s)| *s == h)
+        .map(|(m, _)| *m)
+        .ok_or_else(|| {
+            let names: Vec<String> = HESSIAN_NAMES
+                .iter()
+                .map(|(_, s)| format!("{s:?}"))
+                .collect();
+            invalid(
+                "hessian",
+                format!("must be one of {}, got {h:?}", names.join(", ")),
+            )
+        })
+}
+
+#[pymethods]
+impl PyController {
+    #[new]
+    #[pyo3(signature = (
+        robot, workspace, target, dt, horizon, eta, Q, R, beta, *,
+        normalize_heading = true, max_iterations = BigInt(Ok(100)), kkt_tolerance = 1e-8,
+        time_budget = None, hessian = "exact_augmented", multistart_threads = BigInt(Ok(1)),
+        qp_failure_period = BigInt(Ok(0)),
+        state_tolerance = ControllerSettings::default().state_tolerance,
+        nominal_tolerance = ControllerSettings::default().nominal_tolerance,
+        accept_tolerance = ControllerSettings::default().accept_tolerance
+    ), text_signature = "(robot, workspace, target, dt, horizon, eta, Q, R, beta, *, \
+        normalize_heading=True, max_iterations=100, kkt_tolerance=1e-08, time_budget=None, \
+        hessian='exact_augmented', multistart_threads=1, qp_failure_period=0, \
+        state_tolerance=1e-06, nominal_tolerance=1e-08, accept_tolerance=1e-07)")]
+    fn new(
+        robot: PyRef<'_, PyRobot>,
+        workspace: PyRef<'_, PyWorkspace>,
+        target: &Bound<'_, PyAny>,
+        dt: f64,
+        horizon: BigInt,
+        eta: f64,
+        Q: &Bound<'_, PyAny>,
+        R: &Bound<'_, PyAny>,
+        beta: f64,
+        normalize_heading: bool,
+        max_iterations: BigInt,
+        kkt_tolerance: f64,
+        time_budget: Option<f64>,
+        hessian: &str,
+        multistart_threads: BigInt,
+        qp_failure_period: BigInt,
+        state_tolerance: f64,
+        nominal_tolerance: f64,
+        accept_tolerance: f64,
+    ) -> PyResult<Self> {
+        let target = state_arg(target, "target")?;
+        let q = matrix_arg::<3, 3>(Q, "Q")?;
+        let r = matrix_arg::<2, 2>(R, "R")?;
+        let horizon = horizon.get("horizon", 1, crate::MAX_HORIZON as i64)? as usize;
+        let max_iterations = max_iterations.get("max_iterations", 1, i64::MAX)? as usize;
+        let multistart_threads = multistart_threads.get(
+            "multistart_threads",
+            1,
+            crate::MAX_MULTISTART_THREADS as i64,
+        )? as usize;
+        let qp_failure_period = qp_failure_period.get("qp_failure_period", 0, i64::MAX)? as usize;
+        let budget = match time_budget {
+            None => None,
+            Some(s) if s.is_finite() && s > 0.0 && s < 1e-9 => {
+                return Err(invalid(
+                    "time_budget",
+                    format!(
+                        "must be at least 1e-9 s (1 ns, the resolution of the budget), got {s}"
+                    ),
+                ))
+            }
+            Some(s) if s.is_finite() && s > 0.0 => Some(
+                Duration::try_from_secs_f64(s)
+                    .map_err(|e| invalid("time_budget", format!("{e}, got {s}")))?,
+            ),
+            Some(s) => {
+                return Err(invalid(
+                    "time_budget",
+                    format!("must be None or a positive number of seconds, got {s}"),
+                ))
+            }
+        };
+        let mut settings = ControllerSettings {
+            normalize_heading,
+            multistart_threads,
+            state_tolerance,
+            nominal_tolerance,
+            accept_tolerance,
+            ..ControllerSettings::default()
+        };
+        settings.sqp.max_iterations = max_iterations;
+        settings.sqp.kkt_tolerance = kkt_tolerance;
+        settings.sqp.time_budget = budget;
+        settings.sqp.hessian = parse_hessian(hessian)?;
+        settings.sqp.qp_failure_period = qp_failure_period;
+        let spec = OcpSpec {
+            robot: robot.inner,
+            workspace: workspace.inner.clone(),
+            target,
+            dt,
+            horizon,
+            eta,
+            q,
+            r,
+            beta,
+        };
+        let (ctrl, ocp) = guarded(|| {
+            let ocp = Ocp::new(spec.clone())?;
+            Ok((Controller::new(spec, settings)?, ocp))
+        })?;
+        let constants = *ctrl.constants();
+        Ok(Self {
+            inner: Mutex::new(ctrl),
+            owner: AtomicU32::new(0),
+            ocp,
+            settings,
+            time_budget,
+            constants,
+        })
+    }
+
+    /// Prediction horizon ``N`` (OCP (18) has ``N + 4`` steps).
+    #[getter]
+    fn horizon(&self) -> usize {
+        self.ocp.horizon()
+    }
+    /// Sampling period ``dt`` [s].
+    #[getter]
+    fn dt(&self) -> f64 {
+        self.ocp.spec().dt
+    }
+    /// ``eta`` of the turn-rate set D (11).
+    #[getter]
+    fn eta(&self) -> f64 {
+        self.ocp.spec().eta
+    }
+    /// Terminal input weight ``beta`` of ``l_phi``.
+    #[getter]
+    fn beta(&self) -> f64 {
+        self.ocp.spec().beta
+    }
+    /// Target ``x*``, shape (3,) (read-only).
+    #[getter]
+    fn target<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f64>> {
+        read_only(vector_array(py, self.ocp.target().as_slice()))
+    }
+    /// The robot.
+    #[getter]
+    fn robot(&self) -> PyRobot {
+        PyRobot {
+            inner: self.ocp.spec().robot,
+        }
+    }
+    /// The workspace C.
+    #[getter]
+    fn workspace(&self) -> PyWorkspace {
+        PyWorkspace {
+            inner: self.ocp.workspace().clone(),
+        }
+    }
+    /// State weight ``Q``, shape (3, 3) (read-only).
+    #[getter]
+    fn Q<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        read_only(matrix_array(py, &self.ocp.spec().q))
+    }
+    /// Input weight ``R``, shape (2, 2) (read-only).
+    #[getter]
+    fn R<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray2<f64>> {
+        read_only(matrix_array(py, &self.ocp.spec().r))
+    }
+    /// Whether headings outside E are shifted by ``2 pi j`` (Remark 3).
+    #[getter]
+    fn normalize_heading(&self) -> bool {
+        self.settings.normalize_heading
+    }
+    /// SQP iteration cap.
+    #[getter]
+    fn max_iterations(&self) -> usize {
+        self.settings.sqp.max_iterations
+    }
+    /// SQP KKT tolerance.
+    #[getter]
+    fn kkt_tolerance(&self) -> f64 {
+        self.settings.sqp.kkt_tolerance
+    }
+    /// Threads of the first multistart phase of a cold solve (the solution does not depend on
+    /// it).
+    #[getter]
+    fn multistart_threads(&self) -> usize {
+        self.settings.multistart_threads
+    }
+    /// Fault injection: every ``qp_failure_period``-th QP of a solve is reported as failed
+    /// (0: never).
+    #[getter]
+    fn qp_failure_period(&self) -> usize {
+        self.settings.sqp.qp_failure_period
+    }
+    /// Wall-time budget of one SQP solve [s], or None.
+    #[getter]
+    fn time_budget(&self) -> Option<f64> {
+        self.settings.sqp.time_budget.map(|d| d.as_secs_f64())
+    }
+    /// Hessian approximation of the SQP.
+    #[getter]
+    fn hessian(&self) -> &'static str {
+        hessian_str(self.settings.sqp.hessian)
+    }
+    /// A measured state outside X∩E by at most this much (max-norm: metres, and radians for the
+    /// heading when Remark 3 is off) is projected onto X∩E (:attr:`StepInfo.projection`); further
+    /// out it raises ``TmpcError``.
+    #[getter]
+    fn state_tolerance(&self) -> f64 {
+        self.settings.state_tolerance
+    }
+    /// A measured state within this max-norm distance of the predicted one counts as nominal
+    /// (the shifted plan is tried as the certified candidate); at most :attr:`accept_tolerance`.
+    #[getter]
+    fn nominal_tolerance(&self) -> f64 {
+        self.settings.nominal_tolerance
+    }
+    /// Largest constraint violation (rollout with the exact model, terminal equality in the
+    /// max-norm) accepted for an applied sequence.
+    #[getter]
+    fn accept_tolerance(&self) -> f64 {
+        self.settings.accept_tolerance
+    }
+
+    /// Pickle support: a new controller from the same arguments and settings (the warm start
+    /// does not travel: the copy's first :meth:`step` solves cold).
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
+        let s = self.ocp.spec();
+        let args = (
+            self.robot(),
+            self.workspace(),
+            self.target(py),
+            s.dt,
+            s.horizon,
+            s.eta,
+            self.Q(py),
+            self.R(py),
+            s.beta,
+        );
+        let kw = PyDict::new(py);
+        kw.set_item("normalize_heading", self.settings.normalize_heading)?;
+        kw.set_item("max_iterations", self.settings.sqp.max_iterations)?;
+        kw.set_item("kkt_tolerance", self.settings.sqp.kkt_tolerance)?;
+        kw.set_item("time_budget", self.time_budget)?;
+        kw.set_item("hessian", self.hessian())?;
+        kw.set_item("multistart_threads", self.settings.multistart_threads)?;
+        kw.set_item("qp_failure_period", self.settings.sqp.qp_failure_period)?;
+        kw.set_item("state_tolerance", self.settings.state_tolerance)?;
+        kw.set_item("nominal_tolerance", self.settings.nominal_tolerance)?;
+        kw.set_item("accept_tolerance", self.settings.accept_tolerance)?;
+        let state = PyDict::new(py);
+        state.set_item("args", args)?;
+        state.set_item("kwargs", kw)?;
+        reduced::<Self>(py, state)
+    }
+
+    /// Rebuild from the state of :meth:`__reduce__`: ``Controller(*args, **kwargs)``.
+    #[classmethod]
+    fn _from_state<'py>(
+        cls: &Bound<'py, PyType>,
+        state: &Bound<'py, PyDict>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        let args = field(state, "args")?.cast_into::<PyTuple>()?;
+        let kwargs = field(state, "kwargs")?.cast_into::<PyDict>()?;
+        cls.call(args, Some(&kwargs))
+    }
+
+    /// Cold multistart solve of OCP (18) from ``x0`` (shape (3,)); does not change the warm
+    /// start. Releases the GIL.
+    fn solve(&self, py: Python<'_>, x0: &Bound<'_, PyAny>) -> PyResult<PySolution> {
+        let x0 = state_arg(x0, "x0")?;
+        let sol = py.detach(|| self.with_inner(|c| c.solve(&x0)))?;
+        Ok(PySolution::new(py, &sol))
+    }
+
+    /// The feedback law (19): the input ``mu(x)`` to apply at the measured state ``x``,
+    /// shape (2,). The first call (and the first after :meth:`reset`) solves cold; later calls
+    /// warm-start from the previous plan. Releases the GIL.
+    fn step<'py>(
+        &self,
+        py: Python<'py>,
+        x: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let x = state_arg(x, "x")?;
+        let u = py.detach(|| self.with_inner(|c| c.step(&x)))?;
+        Ok(arr1(py, u.as_slice()))
+    }
+
+    /// Report of the last :meth:`step`, or None (before the first step or after :meth:`reset`).
+    #[getter]
+    fn last_step(&self, py: Python<'_>) -> PyResult<Option<PyStepInfo>> {
+        let rep = py.detach(|| self.with_inner(|c| Ok(c.last_step().copied())))?;
+        Ok(rep.map(|r| PyStepInfo::new(py, &r)))
+    }
+
+    /// Forget the warm start: the next :meth:`step` solves cold.
+    fn reset(&self, py: Python<'_>) -> PyResult<()> {
+        py.detach(|| {
+            self.with_inner(|c| {
+                c.reset();
+                Ok(())
+            })
+        })
+    }
+
+    /// The constants of (21): ``r``, ``q``, ``beta_min = q / r``, ``q_any_target``,
+    /// ``beta_min_any_target`` and ``beta_satisfies_theorem`` (``beta >= beta_min``).
+    fn constants<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        constants_dict(py, &self.constants, Some(self.ocp.spec().beta))
+    }
+
+    /// The stage cost ``l(x, u)`` of (8), or ``l_phi(x, u)`` if ``terminal``.
+    #[pyo3(signature = (x, u, terminal = false))]
+    fn stage_cost(
+        &self,
+        x: &Bound<'_, PyAny>,
+        u: &Bound<'_, PyAny>,
+        terminal: bool,
+    ) -> PyResult<f64> {
+        let x = state_arg(x, "x")?;
+        let u = input_arg(u, "u")?;
+        let kind = if terminal {
+            StageKind::Terminal
+        } else {
+            StageKind::Regular
+        };
+        let v = guarded(|| Ok(self.ocp.cost().value(&x, &u, kind)))?;
+        Ok(finite_result([v], "x, u")?[0])
+    }
+
+    /// Cost of (18) and largest constraint violation of the input sequence ``u_seq``
+    /// (shape (N+4, 2)) applied from ``x0`` (rollout with the exact model).
+    fn evaluate(&self, x0: &Bound<'_, PyAny>, u_seq: &Bound<'_, PyAny>) -> PyResult<(f64, f64)> {
+        let x0 = state_arg(x0, "x0")?;
+        let (shape, data) = float_array(u_seq, "u_seq")?;
+        let m = self.ocp.steps();
+        if shape != [m, 2] {
+            return Err(invalid(
+                "u_seq",
+                format!(
+                    "expected shape (N + 4, 2) = ({m}, 2), got {}",
+                    shape_str(&shape)
+                ),
+            ));
+        }
+        let inputs: Vec<Input> = data
+            .chunks_exact(2)
+            .map(|c| Input::new(c[0], c[1]))
+            .collect();
+        let (e, _) = guarded(|| {
+            self.ocp
+                .evaluate(&x0, &inputs)
+                .map_err(|e| rename(e, &[("inputs", "u_seq")]))
+        })?;
+        Ok((e.cost, e.max_violation))
+    }
+
+    fn __repr__(&self) -> String {
+        let s = self.ocp.spec();
+        format!(
+            "Controller(horizon={}, dt={:?}, eta={:?}, beta={:?}, target=[{:?}, {:?}, {:?}], \
+             hessian={:?})",
+            s.horizon,
+            s.dt,
+            s.eta,
+            s.beta,
+            s.target[0],
+            s.target[1],
+            s.target[2],
+            hessian_str(self.settings.sqp.hessian)
+        )
+    }
+}

@@ -73,7 +73,7 @@ pub struct Maneuver {
 /// All admissible Lemma 2 maneuvers from `x_tilde` to `target`.
 ///
 /// With `p̃ = (x̃1, x̃2)`, `p* = (x1*, x2*)`, the distance `δ = ‖p* − p̃‖₂` (the proof's δ, with
-/// `+`, see ERRATA) and `γ_0 = atan2(x2* − x̃2, x1* − x̃1) ∈ (−π, π]`, the candidates are
+/// `+`, see docs/errata.md) and `γ_0 = atan2(x2* − x̃2, x1* − x̃1) ∈ (−π, π]`, the candidates are
 /// `γ_j = γ_0 + j π` for every `j ∈ Z` with `|γ_j − x3*| ≤ π` (necessary for `x̂(t_2) ∈ E`), each
 /// with the three [`Split`]s. The inputs are
 ///

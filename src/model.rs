@@ -3,7 +3,7 @@
 //! Variables of one step are ordered `z = (x1, x2, x3, u1, u2)`; Jacobians are 3x5 (or split into
 //! the 3x3 state part and the 3x2 input part) and Hessians are 5x5.
 //!
-//! The closed form (6) divides by `u2`; we use the equivalent form (see ERRATA)
+//! The closed form (6) divides by `u2`; we use the equivalent form (see docs/errata.md)
 //! `xi(t) = x + (t u1 sinc(t u2/2) cos(x3 + t u2/2), t u1 sinc(t u2/2) sin(x3 + t u2/2), t u2)`,
 //! which is exact for every `u2` including 0 (limit (7)), and evaluate `sinc` by its Taylor series
 //! near 0 so that values and derivatives stay exact and smooth there.

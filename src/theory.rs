@@ -11,7 +11,7 @@
 //! - `q_any_target`: the same maximum taken over all targets with position in C as well (pairs
 //!   of vertices of C), the largest `q` any target can have. This is the value Section VI prints
 //!   (`q ≈ 33.9739` for its data, while the definition (21) for its target gives `≈ 26.4739`;
-//!   see ERRATA).
+//!   see docs/errata.md).
 
 use crate::cost::check_spd;
 use crate::error::{check_all_finite, Error, Result};

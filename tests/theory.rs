@@ -88,7 +88,7 @@ fn section_vi_figures() {
     let (robot, c, target, q, r) = section_vi();
     let k = constants(&robot, &c, &target, &q, &r).unwrap();
     println!("Section VI: {k:?}");
-    // (21) with the ERRATA closed form r = (d omega)^2 / (a^T R^-1 a), a = (2, b)
+    // (21) with the closed form of docs/errata.md r = (d omega)^2 / (a^T R^-1 a), a = (2, b)
     let r_closed = 0.5f64.powi(2) / (4.0 / 1.5 + 0.01 / 0.5);
     assert!((k.r - r_closed).abs() < 1e-15, "{} vs {r_closed}", k.r);
     assert!((k.r - 0.0931).abs() < 1e-4);

@@ -60,5 +60,6 @@ pub use simulation::{
 };
 pub use sqp::{
     HessianMode, SqpReport, SqpSettings, SqpSolver, SqpStatus, WarmMultipliers, MAX_ITERATIONS,
+    SCREEN_MARGIN,
 };
 pub use theory::{constants, Constants};

@@ -211,3 +211,58 @@ fn settings_are_validated() {
         assert!(SqpSolver::new(&ocp, bad).is_err());
     }
 }
+
+/// The screened QP (without the g, X and E rows, accepted only if they hold with a margin) gives
+/// the same converged SQP solutions as the full QP, from every Lemma 2 guess of the Section VI
+/// starts and from states near the walls (where the omitted rows matter).
+#[test]
+fn screened_qps_give_the_full_qps_solutions() {
+    let full = SqpSettings {
+        screen_qp: false,
+        ..SqpSettings::default()
+    };
+    let mut compared = 0;
+    for (spec, extra) in [
+        (OcpSpec::paper(1), State::new(1.99, 0.5, 1.5)),
+        (OcpSpec::paper(5), State::new(-1.995, -1.99, -2.0)),
+        (OcpSpec::pentagon(3), State::new(-2.9, 1.4, 0.3)),
+    ] {
+        let ocp = Ocp::new(spec).unwrap();
+        let n = ocp.horizon();
+        let mut a = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+        let mut b = SqpSolver::new(&ocp, full).unwrap();
+        let mut xs = starts().to_vec();
+        xs.push(extra);
+        for x0 in xs {
+            if !ocp.workspace().contains(&x0.xy(), 0.0) {
+                continue;
+            }
+            let ms = maneuvers(
+                &x0,
+                ocp.target(),
+                ocp.model().dt(),
+                ocp.turn_rate_set(),
+                ocp.workspace(),
+            )
+            .unwrap();
+            for m in &ms {
+                let g = guess_24(&x0, n, m).unwrap();
+                let ra = a.solve(&x0, &g, None).unwrap();
+                let rb = b.solve(&x0, &g, None).unwrap();
+                if ra.status != SqpStatus::Converged || rb.status != SqpStatus::Converged {
+                    continue;
+                }
+                let (ea, _) = ocp.evaluate(&x0, a.inputs()).unwrap();
+                let (eb, _) = ocp.evaluate(&x0, b.inputs()).unwrap();
+                assert!(
+                    (ea.cost - eb.cost).abs() <= 1e-8 * eb.cost.max(1.0),
+                    "{x0:?}: screened {} full {}",
+                    ea.cost,
+                    eb.cost
+                );
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared >= 20, "only {compared} converged pairs");
+}

@@ -38,7 +38,9 @@ mod qp;
 use self::constraints::StageEval;
 use self::hessian::HESSIAN_BANDWIDTH;
 use self::layout::Layout;
-use self::qp::{clarabel_settings, copy_into_elastic, solve_qp, Qp, QpOutcome, StageSlots};
+use self::qp::{
+    clarabel_settings, copy_into_elastic, prebuild, solve_qp, Qp, QpOutcome, Screened, StageSlots,
+};
 use crate::cost::CostEval;
 use crate::model::{Input, State};
 use crate::ocp::Ocp;
@@ -66,6 +68,10 @@ pub(crate) const MERIT_ROUNDOFF: f64 = 1e-14;
 
 /// A QP multiplier above this fraction of the largest one marks its row as predicted active.
 pub(crate) const ACTIVE_MULTIPLIER_REL: f64 = 1e-6;
+
+/// Smallest slack (in the units of the row: m for g ∈ C and X, rad for E) of every omitted row
+/// at the solution of the screened QP for it to stand for the full QP.
+pub const SCREEN_MARGIN: f64 = 1e-6;
 
 /// Largest iteration cap ([`SqpSettings::max_iterations`], and the caps of
 /// [`crate::ControllerSettings`]: `multistart_iterations`, `warm_max_iterations`).
@@ -108,6 +114,13 @@ pub struct SqpSettings {
     pub min_step: f64,
     /// Weight of the l1 slacks of the elastic QP.
     pub elastic_weight: f64,
+    /// Try the screened QP first (default true): the QP without the rows of g ∈ C, X and E,
+    /// whose solution is taken only if every omitted linearized row holds at it with slack of
+    /// at least [`SCREEN_MARGIN`] (it then solves the full QP, by convexity); otherwise, or if
+    /// a row predicted active is omitted, the full QP is solved. Half the rows of the KKT
+    /// system, about half the time per QP along the closed loops of Section VI. Off while
+    /// `qp_failure_period` injects faults (so their count is that of the full QPs).
+    pub screen_qp: bool,
     /// Print one line per SQP iteration to stderr (cost, violation, KKT residual, step length,
     /// merit parameter). Default false.
     pub verbose: bool,
@@ -131,6 +144,7 @@ impl Default for SqpSettings {
             min_step: 1e-10,
             elastic_weight: 1e3,
             qp_failure_period: 0,
+            screen_qp: true,
             verbose: false,
         }
     }
@@ -269,6 +283,8 @@ pub struct SqpSolver {
     slots: Vec<StageSlots>,
     qp: Qp,
     eqp: Qp,
+    /// The screened QP (see [`SqpSettings::screen_qp`]).
+    screened: Screened,
     // iterate and trial point
     w: Vec<f64>,
     w_trial: Vec<f64>,
@@ -302,6 +318,17 @@ pub struct SqpSolver {
     have_z_corr: bool,
     /// Wall-clock deadline of the current step (see [`SqpSolver::set_deadline`]).
     deadline: Option<Instant>,
+}
+
+/// Which QP gave the step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum QpUsed {
+    /// The full QP.
+    Normal,
+    /// The elastic QP (the full one was infeasible or failed).
+    Elastic,
+    /// The screened QP, standing for the full one.
+    Screened,
 }
 
 /// The fault injection of [`SqpSettings::qp_failure_period`]: counts the QPs of a solve.
@@ -338,6 +365,22 @@ impl SqpSolver {
             let eqp = build(true, None);
             (qp, eqp)
         };
+        // the screened QP keeps the equality rows and the rows of U and D
+        let mut input_rows = vec![false; lay.rows()];
+        for k in 0..lay.m {
+            let (u_row, d_row, _, _, _) = lay.stage_rows(k);
+            if let Some(r) = u_row {
+                input_rows[r..r + 4].iter_mut().for_each(|v| *v = true);
+            }
+            input_rows[d_row..d_row + 2]
+                .iter_mut()
+                .for_each(|v| *v = true);
+        }
+        let mut screened = Screened::new(&qp, lay.n_eq, |r| input_rows[r]);
+        let (mut qp, mut eqp) = (qp, eqp);
+        for q in [&mut qp, &mut eqp, &mut screened.qp] {
+            prebuild(q);
+        }
         let rows = lay.rows();
         let m = lay.m;
         // slot ranges of the inequality rows (pushed contiguously)
@@ -373,6 +416,7 @@ impl SqpSolver {
             ocp: ocp.clone(),
             settings,
             slots,
+            screened,
             qp,
             eqp,
             w: vec![0.0; lay.n],
@@ -419,8 +463,9 @@ impl SqpSolver {
         self.settings = settings;
         let s = clarabel_settings(&settings);
         self.qp.settings = s.clone();
+        self.screened.qp.settings = s.clone();
         self.eqp.settings = s;
-        for qp in [&mut self.qp, &mut self.eqp] {
+        for qp in [&mut self.qp, &mut self.eqp, &mut self.screened.qp] {
             if let Some(solver) = qp.solver.as_mut() {
                 // only tolerances and iteration caps differ: never fails for valid values
                 let _ = solver.update_settings(qp.settings.clone());
@@ -585,14 +630,15 @@ impl SqpSolver {
             // QP subproblem (the elastic QP if the normal one fails)
             self.fill_qp(exact && have_multipliers);
             report.iterations += 1;
-            let elastic = match self.solve_subproblem(&mut report, &mut faults) {
-                Ok(elastic) => elastic,
+            let used = match self.solve_subproblem(&mut report, &mut faults) {
+                Ok(used) => used,
                 Err(status) => {
                     report.status = status;
                     break;
                 }
             };
-            let zmax = self.take_qp_solution(elastic);
+            let elastic = used == QpUsed::Elastic;
+            let zmax = self.take_qp_solution(used);
             have_multipliers = true;
             // KKT test at the current point with the fresh QP multipliers: if it holds, the QP
             // step is negligible and the current point is returned
@@ -697,13 +743,17 @@ impl SqpSolver {
         None
     }
 
-    /// Solve the filled QP; if it is infeasible or fails, the elastic QP. `Ok(elastic)` when a
-    /// solution is available, the stopping status otherwise.
+    /// Solve the filled QP: the screened QP if it stands for the full one, else the full QP,
+    /// and if that is infeasible or fails, the elastic QP. Which one solved it, or the stopping
+    /// status.
     fn solve_subproblem(
         &mut self,
         report: &mut SqpReport,
         faults: &mut FaultInjection,
-    ) -> Result<bool, SqpStatus> {
+    ) -> Result<QpUsed, SqpStatus> {
+        if self.settings.screen_qp && faults.period == 0 && self.screen(report) {
+            return Ok(QpUsed::Screened);
+        }
         let outcome = if faults.next_fails() {
             (QpOutcome::Failed, 0)
         } else {
@@ -711,7 +761,7 @@ impl SqpSolver {
         };
         report.qp_iterations += outcome.1;
         match outcome.0 {
-            QpOutcome::Solved => Ok(false),
+            QpOutcome::Solved => Ok(QpUsed::Normal),
             QpOutcome::Infeasible | QpOutcome::Failed => {
                 copy_into_elastic(&self.qp, &mut self.eqp);
                 let o = if faults.next_fails() {
@@ -722,7 +772,7 @@ impl SqpSolver {
                 report.qp_iterations += o.1;
                 report.elastic_qps += 1;
                 match o.0 {
-                    QpOutcome::Solved => Ok(true),
+                    QpOutcome::Solved => Ok(QpUsed::Elastic),
                     QpOutcome::Infeasible => Err(SqpStatus::InfeasibleSubproblem),
                     QpOutcome::Failed => Err(SqpStatus::NumericalFailure),
                 }
@@ -730,18 +780,61 @@ impl SqpSolver {
         }
     }
 
-    /// Copy the step and the multipliers of the solved (normal or elastic) QP; with the
-    /// augmented Hessian, the penalty of the predicted-active rows acts as an extra multiplier.
-    /// Returns the largest QP multiplier (for the merit parameter).
-    fn take_qp_solution(&mut self, elastic: bool) -> f64 {
+    /// Solve the screened QP; true if its solution stands for the full QP's: no row predicted
+    /// active is omitted, it solved, and every omitted linearized row `c_r + A_r d <= 0` holds
+    /// with slack [`SCREEN_MARGIN`] at its solution.
+    fn screen(&mut self, report: &mut SqpReport) -> bool {
+        if self.aug_rows.iter().any(|&r| !self.screened.kept[r]) {
+            return false;
+        }
+        self.screened.fill_from(&self.qp);
+        let (outcome, iterations) = solve_qp(&mut self.screened.qp);
+        report.qp_iterations += iterations;
+        if outcome != QpOutcome::Solved {
+            return false;
+        }
+        let Some(solver) = self.screened.qp.solver.as_ref() else {
+            return false;
+        };
+        let x = &solver.solution.x;
+        let pat = &self.qp.a_pat;
+        (self.lay.n_eq..self.lay.rows())
+            .filter(|&r| !self.screened.kept[r])
+            .all(|r| {
+                let (s0, s1) = self.ineq_slots[r];
+                let mut v = self.cons[r];
+                for a in s0..s1 {
+                    v += self.qp.a_slots[a] * x[pat.cols[a]];
+                }
+                v <= -SCREEN_MARGIN
+            })
+    }
+
+    /// Copy the step and the multipliers of the solved QP (those of omitted rows are zero for
+    /// the screened QP); with the augmented Hessian, the penalty of the predicted-active rows
+    /// acts as an extra multiplier. Returns the largest QP multiplier (for the merit
+    /// parameter).
+    fn take_qp_solution(&mut self, used: QpUsed) -> f64 {
         let (n_vars, n_rows) = (self.lay.n, self.lay.rows());
-        let qp = if elastic { &self.eqp } else { &self.qp };
+        let qp = match used {
+            QpUsed::Normal => &self.qp,
+            QpUsed::Elastic => &self.eqp,
+            QpUsed::Screened => &self.screened.qp,
+        };
         let zmax = match qp.solver.as_ref() {
             Some(solver) => {
                 let sol = &solver.solution;
                 self.d.copy_from_slice(&sol.x[..n_vars]);
-                self.z.copy_from_slice(&sol.z[..n_rows]);
-                sol.z[..n_rows].iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+                if used == QpUsed::Screened {
+                    self.z.iter_mut().for_each(|v| *v = 0.0);
+                    for (i, &r) in self.screened.rows.iter().enumerate() {
+                        self.z[r] = sol.z[i];
+                    }
+                    sol.z.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+                } else {
+                    self.z.copy_from_slice(&sol.z[..n_rows]);
+                    sol.z[..n_rows].iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+                }
             }
             // a solved QP always has its solver: unreachable, and a zero step if it happened
             None => {
@@ -749,7 +842,7 @@ impl SqpSolver {
                 0.0
             }
         };
-        if self.mu > 0.0 && !elastic {
+        if self.mu > 0.0 && used != QpUsed::Elastic {
             for &row in &self.aug_rows {
                 let (s0, s1) = self.ineq_slots[row];
                 let mut ad = self.cons[row];

@@ -70,6 +70,90 @@ pub(super) struct Qp {
     pub(super) settings: DefaultSettings<f64>,
 }
 
+/// The screened QP: the normal QP without the rows that are rarely active in warm steps (g ∈ C,
+/// X and E), keeping the equality rows and the rows of U and D (D keeps the terminal steps
+/// bounded). Its solution solves the normal QP when every omitted linearized row holds at it
+/// with a margin (by convexity: the omitted rows are then inactive at the optimum).
+pub(super) struct Screened {
+    pub(super) qp: Qp,
+    /// Normal-QP rows kept, in order (row `i` of the screened QP is `rows[i]`).
+    pub(super) rows: Vec<usize>,
+    /// Whether each normal-QP row is kept.
+    pub(super) kept: Vec<bool>,
+    /// Normal-QP A slots of the screened A slots, in push order.
+    pub(super) a_slots: Vec<usize>,
+}
+
+impl Screened {
+    /// Build from the normal QP; `keep(row)` says which inequality rows stay.
+    pub(super) fn new(full: &Qp, n_eq: usize, keep: impl Fn(usize) -> bool) -> Self {
+        let mut kept = vec![false; full.rows];
+        let mut map = vec![usize::MAX; full.rows];
+        let mut rows = Vec::new();
+        for r in 0..full.rows {
+            if r < n_eq || keep(r) {
+                kept[r] = true;
+                map[r] = rows.len();
+                rows.push(r);
+            }
+        }
+        let mut a_pat = Pattern::default();
+        let mut a_vals = Vec::new();
+        let mut a_slots = Vec::new();
+        for s in 0..full.a_pat.rows.len() {
+            let r = full.a_pat.rows[s];
+            if kept[r] {
+                a_pat.push(map[r], full.a_pat.cols[s]);
+                a_vals.push(full.a_slots[s]);
+                a_slots.push(s);
+            }
+        }
+        let m = rows.len();
+        let a_csc = a_pat.csc(m, full.n, &a_vals);
+        let a_nz = a_csc.nzval.clone();
+        let mut b = vec![1.0; m];
+        b[..n_eq].iter_mut().for_each(|v| *v = 0.0);
+        let qp = Qp {
+            n: full.n,
+            rows: m,
+            a_pat,
+            p_pat: full.p_pat.clone(),
+            a_slots: a_vals,
+            p_slots: full.p_slots.clone(),
+            a_nz,
+            p_nz: full.p_nz.clone(),
+            q: full.q.clone(),
+            b,
+            cones: vec![
+                SupportedConeT::ZeroConeT(n_eq),
+                SupportedConeT::NonnegativeConeT(m - n_eq),
+            ],
+            solver: None,
+            settings: full.settings.clone(),
+        };
+        Self {
+            qp,
+            rows,
+            kept,
+            a_slots,
+        }
+    }
+
+    /// Copy the filled normal QP's data (P, q, the kept rows of A and b).
+    pub(super) fn fill_from(&mut self, full: &Qp) {
+        self.qp.p_slots.copy_from_slice(&full.p_slots);
+        self.qp.p_nz.copy_from_slice(&full.p_nz);
+        self.qp.q.copy_from_slice(&full.q);
+        for (i, &s) in self.a_slots.iter().enumerate() {
+            self.qp.a_slots[i] = full.a_slots[s];
+        }
+        for (i, &r) in self.rows.iter().enumerate() {
+            self.qp.b[i] = full.b[r];
+        }
+        scatter(&self.qp.a_pat, &self.qp.a_slots, &mut self.qp.a_nz);
+    }
+}
+
 /// Scatter slot values into CSC order.
 pub(super) fn scatter(pat: &Pattern, slots: &[f64], nz: &mut [f64]) {
     for (s, &v) in slots.iter().enumerate() {
@@ -153,6 +237,17 @@ pub(super) fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
         _ => QpOutcome::Failed,
     };
     (out, it)
+}
+
+/// Build the Clarabel solver of a QP now, with its current (structural) data, so that no solve
+/// of a warm step builds one (and allocates); a QP whose solver cannot be built this way is
+/// built on its first solve instead.
+pub(super) fn prebuild(qp: &mut Qp) {
+    if qp.solver.is_none() {
+        let p = qp_csc(&mut qp.p_pat, qp.n, qp.n, &qp.p_slots);
+        let a = qp_csc(&mut qp.a_pat, qp.rows, qp.n, &qp.a_slots);
+        qp.solver = DefaultSolver::new(&p, &qp.q, &a, &qp.b, &qp.cones, qp.settings.clone()).ok();
+    }
 }
 
 pub(super) fn qp_csc(pat: &mut Pattern, m: usize, n: usize, vals: &[f64]) -> CscMatrix<f64> {

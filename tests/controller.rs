@@ -1,18 +1,13 @@
 //! Closed loops of Section VI, the certified fallback under faults, Remark 3 and bad input.
 
-use std::f64::consts::{FRAC_PI_2, PI};
+use std::f64::consts::PI;
 use std::time::Duration;
 use tmpc::{
     simulate, Controller, ControllerSettings, Error, OcpSpec, SqpSettings, State, StepPath, SET_TOL,
 };
 
-fn paper_starts() -> [State; 3] {
-    [
-        State::new(-1.5, 1.5, FRAC_PI_2),
-        State::new(-1.5, -1.5, PI),
-        State::new(1.5, -1.5, 0.0),
-    ]
-}
+mod common;
+use common::paper_starts;
 
 /// Every applied input in U∩D, every state in X∩E, the loop reaches x*.
 fn check_loop(c: &mut Controller, x0: &State, steps: usize, tol_final: f64) -> tmpc::ClosedLoop {

@@ -15,36 +15,23 @@ use tmpc::{
     Split, State, TurnRateSet, Workspace,
 };
 
+mod common;
+
 /// Membership tolerance used by the checks (the crate documents SET_TOL = 1e-9).
 const TOL: f64 = 1e-9;
 
 fn workspaces() -> Vec<Workspace> {
-    let hexagon: Vec<Vector2<f64>> = (0..6)
-        .map(|k| {
-            let a = 0.3 + k as f64 * PI / 3.0;
-            Vector2::new(0.4 + 1.7 * a.cos(), -0.2 + 1.2 * a.sin())
-        })
-        .collect();
-    vec![
-        Workspace::rectangle(-2.0, 2.0, -2.0, 2.0).unwrap(),
-        Workspace::rectangle(-0.5, 3.0, 1.0, 1.3).unwrap(),
-        Workspace::polygon(&[
-            Vector2::new(0.0, 0.0),
-            Vector2::new(2.0, -0.5),
-            Vector2::new(3.0, 1.0),
-            Vector2::new(1.5, 2.5),
-            Vector2::new(-0.5, 1.5),
-        ])
-        .unwrap(),
-        Workspace::polygon(&hexagon).unwrap(),
-        // a thin triangle far from the origin
+    let mut w = common::workspaces(0.3);
+    // a thin triangle far from the origin
+    w.push(
         Workspace::polygon(&[
             Vector2::new(10.0, 10.0),
             Vector2::new(14.0, 10.5),
             Vector2::new(10.5, 11.0),
         ])
         .unwrap(),
-    ]
+    );
+    w
 }
 
 /// (6) in product form, written independently of the crate:

@@ -7,6 +7,8 @@ use rand_chacha::ChaCha8Rng;
 use std::f64::consts::PI;
 use tmpc::{constants, Error, Robot, State, Workspace};
 
+mod common;
+
 fn section_vi() -> (Robot, Workspace, State, Matrix3<f64>, Matrix2<f64>) {
     (
         Robot::new(0.1, 0.1, 5.0).unwrap(),
@@ -18,25 +20,7 @@ fn section_vi() -> (Robot, Workspace, State, Matrix3<f64>, Matrix2<f64>) {
 }
 
 fn workspaces() -> Vec<Workspace> {
-    let hexagon: Vec<Vector2<f64>> = (0..6)
-        .map(|k| {
-            let a = 0.3 + k as f64 * PI / 3.0;
-            Vector2::new(0.4 + 1.7 * a.cos(), -0.2 + 1.2 * a.sin())
-        })
-        .collect();
-    vec![
-        Workspace::rectangle(-2.0, 2.0, -2.0, 2.0).unwrap(),
-        Workspace::rectangle(-0.5, 3.0, 1.0, 1.8).unwrap(),
-        Workspace::polygon(&[
-            Vector2::new(0.0, 0.0),
-            Vector2::new(2.0, -0.5),
-            Vector2::new(3.0, 1.0),
-            Vector2::new(1.5, 2.5),
-            Vector2::new(-0.5, 1.5),
-        ])
-        .unwrap(),
-        Workspace::polygon(&hexagon).unwrap(),
-    ]
+    common::workspaces(0.8)
 }
 
 fn random_spd2(rng: &mut ChaCha8Rng) -> Matrix2<f64> {

@@ -1,0 +1,40 @@
+//! Fixtures shared by the Rust integration tests (`mod common;` in each test file that uses
+//! them): test workspaces and the starts of Section VI.
+#![allow(dead_code)]
+
+use nalgebra::Vector2;
+use std::f64::consts::{FRAC_PI_2, PI};
+use tmpc::{State, Workspace};
+
+/// The three initial states (26) of Section VI.
+pub fn paper_starts() -> [State; 3] {
+    [
+        State::new(-1.5, 1.5, FRAC_PI_2),
+        State::new(-1.5, -1.5, PI),
+        State::new(1.5, -1.5, 0.0),
+    ]
+}
+
+/// The test workspaces: the box of Section VI, a flat rectangle of height `flat_height` above
+/// y = 1, an irregular pentagon and a squashed hexagon (neither symmetric nor centred at 0).
+pub fn workspaces(flat_height: f64) -> Vec<Workspace> {
+    let hexagon: Vec<Vector2<f64>> = (0..6)
+        .map(|k| {
+            let a = 0.3 + k as f64 * PI / 3.0;
+            Vector2::new(0.4 + 1.7 * a.cos(), -0.2 + 1.2 * a.sin())
+        })
+        .collect();
+    vec![
+        Workspace::rectangle(-2.0, 2.0, -2.0, 2.0).unwrap(),
+        Workspace::rectangle(-0.5, 3.0, 1.0, 1.0 + flat_height).unwrap(),
+        Workspace::polygon(&[
+            Vector2::new(0.0, 0.0),
+            Vector2::new(2.0, -0.5),
+            Vector2::new(3.0, 1.0),
+            Vector2::new(1.5, 2.5),
+            Vector2::new(-0.5, 1.5),
+        ])
+        .unwrap(),
+        Workspace::polygon(&hexagon).unwrap(),
+    ]
+}

@@ -6,6 +6,9 @@
 //!
 //! `cargo run --release --example warm_step_stats -- 1 5` (horizons; default 1 and 5).
 //! `--no-prediction` starts every warm SQP from the plain shifted candidate instead.
+//! `--noise SIGMA` adds seeded Gaussian noise of standard deviation SIGMA (m and rad) to the
+//! state after every step (`x_{k+1} = f(x_k, u_k) + w_k`), as a real robot's measurements are;
+//! a state pushed outside C is put back onto C (the estimator's job), so every step is warm.
 
 use std::f64::consts::{FRAC_PI_2, PI};
 use tmpc::{Controller, ControllerSettings, OcpSpec, State, StepPath};
@@ -18,7 +21,18 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 fn main() -> Result<(), tmpc::Error> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let prediction = !args.iter().any(|a| a == "--no-prediction");
-    let mut horizons: Vec<usize> = args.iter().filter_map(|a| a.parse().ok()).collect();
+    let noise: f64 = args
+        .iter()
+        .position(|a| a == "--noise")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0);
+    let mut horizons: Vec<usize> = args
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i == 0 || args[i - 1] != "--noise")
+        .filter_map(|(_, a)| a.parse().ok())
+        .collect();
     if horizons.is_empty() {
         horizons = vec![1, 5];
     }
@@ -27,7 +41,20 @@ fn main() -> Result<(), tmpc::Error> {
         State::new(-1.5, -1.5, PI),
         State::new(1.5, -1.5, 0.0),
     ];
-    println!("warm_start_prediction = {prediction}");
+    println!("warm_start_prediction = {prediction}, noise sigma = {noise:e}");
+    // a seeded standard normal (SplitMix64 and Box-Muller)
+    let mut seed: u64 = 0x5eed;
+    let mut normal = move || {
+        let mut next = || {
+            seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = seed;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            (((z ^ (z >> 31)) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let (a, b) = (next(), next());
+        (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos()
+    };
     println!(
         "   N  steps  median µs   p90 µs   p99 µs   max µs  SQP it/step  IPM it/QP  fallbacks"
     );
@@ -52,6 +79,13 @@ fn main() -> Result<(), tmpc::Error> {
                         fallbacks += usize::from(r.path == StepPath::Fallback);
                     }
                     x = ctrl.ocp().model().f(&x, &r.input);
+                    if noise > 0.0 {
+                        x += State::new(noise * normal(), noise * normal(), noise * normal());
+                        let ws = ctrl.ocp().workspace();
+                        let p = ws.nearest_point(&x.xy());
+                        x[0] = p[0];
+                        x[1] = p[1];
+                    }
                 }
             }
         }

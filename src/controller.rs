@@ -847,27 +847,28 @@ impl Controller {
 
     /// Build the shifted candidate of Theorem 6 from the current plan into `cand_u`.
     fn shift_plan(&mut self) {
+        let mut out = std::mem::take(&mut self.cand_u);
+        self.shift_plan_into(&mut out);
+        self.cand_u = out;
+    }
+
+    /// The shift of Theorem 6 of the current plan into `out`.
+    fn shift_plan_into(&self, out: &mut [Input]) {
         let n = self.ocp.horizon();
         let m = self.ocp.steps();
         let un = self.plan_u[n];
         let uset = self.ocp.input_set();
         if uset.contains(&un, SET_TOL) {
             // (u_1, ..., u_{N+3}, 0)
-            for k in 0..m - 1 {
-                self.cand_u[k] = self.plan_u[k + 1];
-            }
-            self.cand_u[m - 1] = Input::zeros();
+            out[..m - 1].copy_from_slice(&self.plan_u[1..m]);
+            out[m - 1] = Input::zeros();
         } else {
             // (u_1, ..., u_{N-1}, alpha u_N, (1 - alpha) u_N, u_{N+1}, ..., u_{N+3})
             let alpha = uset.boundary_scaling(&un).unwrap_or(1.0);
-            for k in 0..n - 1 {
-                self.cand_u[k] = self.plan_u[k + 1];
-            }
-            self.cand_u[n - 1] = un * alpha;
-            self.cand_u[n] = un * (1.0 - alpha);
-            for k in n + 1..m {
-                self.cand_u[k] = self.plan_u[k];
-            }
+            out[..n - 1].copy_from_slice(&self.plan_u[1..n]);
+            out[n - 1] = un * alpha;
+            out[n] = un * (1.0 - alpha);
+            out[n + 1..m].copy_from_slice(&self.plan_u[n + 1..m]);
         }
     }
 
@@ -970,8 +971,9 @@ impl Controller {
     }
 
     /// The warm SQP solve of a step: from the candidate (plus the previous step's correction,
-    /// with the predicted warm start) when nominal, otherwise from the previous plan shifted by
-    /// one step.
+    /// with the predicted warm start) when nominal, otherwise re-anchored at the measured state:
+    /// the previous plan shifted with the split of Theorem 6, rolled out from the measured state,
+    /// with the previous solve's multipliers shifted.
     fn warm_solve(&mut self, xs: &State, nominal: bool) -> SqpReport {
         let cap = self.settings.warm_max_iterations;
         if nominal {
@@ -994,11 +996,13 @@ impl Controller {
             self.solver
                 .run(xs, &self.guess_u, Some(&self.guess_x), cap, multipliers)
         } else {
-            let m = self.ocp.steps();
-            self.guess_u[..m - 1].copy_from_slice(&self.plan_u[1..]);
-            self.guess_u[m - 1] = Input::zeros();
+            // re-anchored: the previous plan's inputs shifted as in Theorem 6, rolled out from the
+            // measured state, and its multipliers shifted
+            let mut g = std::mem::take(&mut self.guess_u);
+            self.shift_plan_into(&mut g);
+            self.guess_u = g;
             self.solver
-                .run(xs, &self.guess_u, None, cap, WarmMultipliers::Zero)
+                .run(xs, &self.guess_u, None, cap, WarmMultipliers::Shifted)
         }
     }
 

@@ -50,7 +50,7 @@
 //! [`MAX_STATE_TOLERANCE`]`]`.
 
 use crate::error::{check_all_finite, Error, Result};
-use crate::maneuver::{guess_24_unchecked, maneuvers, Maneuver};
+use crate::maneuver::{guess_24_unchecked, maneuvers, maneuvers_into, Maneuver, MAX_MANEUVERS};
 use crate::model::{Input, State};
 use crate::ocp::{Ocp, OcpSpec, SequenceEval};
 use crate::sets::SET_TOL;
@@ -342,7 +342,9 @@ pub struct Controller {
     corr_u: Vec<Input>,
     corr_x: Vec<State>,
     have_corr: bool,
-    /// Predicted warm start (candidate plus the last correction).
+    /// Reused buffer of the Lemma 2 maneuvers of a warm step.
+    maneuver_buf: Vec<Maneuver>,
+    /// Predicted warm start (candidate plus the last correction); scratch for guesses (24).
     guess_u: Vec<Input>,
     guess_x: Vec<State>,
     last: Option<StepReport>,
@@ -377,6 +379,7 @@ impl Controller {
             corr_u: vec![Input::zeros(); m],
             corr_x: vec![State::zeros(); m + 1],
             have_corr: false,
+            maneuver_buf: Vec::with_capacity(MAX_MANEUVERS),
             guess_u: vec![Input::zeros(); m],
             guess_x: vec![State::zeros(); m + 1],
             last: None,
@@ -886,15 +889,33 @@ impl Controller {
         if nominal && best.is_some() {
             return Ok(shifted);
         }
-        let ms = lemma2(&self.ocp, xs)?;
+        // the maneuvers and each guess (24) in reused buffers: no allocation
+        let mut ms = std::mem::take(&mut self.maneuver_buf);
+        let found = maneuvers_into(
+            xs,
+            self.ocp.target(),
+            self.ocp.model().dt(),
+            self.ocp.turn_rate_set(),
+            self.ocp.workspace(),
+            &mut ms,
+        );
+        let n = self.ocp.horizon();
         for mv in &ms {
-            let g = guess_24_unchecked(self.ocp.horizon(), mv);
-            let e = self.ocp.rollout_eval(xs, &g, &mut self.trial_x);
+            // (24): stay at xs for N steps, then the maneuver
+            self.guess_u[..n]
+                .iter_mut()
+                .for_each(|u| *u = Input::zeros());
+            self.guess_u[n..].copy_from_slice(&mv.inputs);
+            let e = self.ocp.rollout_eval(xs, &self.guess_u, &mut self.trial_x);
             if admissible(&e, tol) && best.is_none_or(|b| e.cost < b.cost) {
                 best = Some(e);
-                self.cand_u.copy_from_slice(&g);
+                self.cand_u.copy_from_slice(&self.guess_u);
                 self.cand_x.copy_from_slice(&self.trial_x);
             }
+        }
+        self.maneuver_buf = ms;
+        if best.is_none() {
+            found?;
         }
         best.ok_or_else(|| {
             Error::NoAdmissibleInput(format!(

@@ -123,6 +123,25 @@ pub fn maneuvers(
     d_set: &TurnRateSet,
     workspace: &Workspace,
 ) -> Result<Vec<Maneuver>> {
+    let mut out = Vec::with_capacity(MAX_MANEUVERS);
+    maneuvers_into(x_tilde, target, dt, d_set, workspace, &mut out)?;
+    Ok(out)
+}
+
+/// Most maneuvers [`maneuvers`] can return (four headings `γ_j` times three splits).
+pub(crate) const MAX_MANEUVERS: usize = 12;
+
+/// [`maneuvers`] into `out` (cleared first); no heap allocation when `out` has room for
+/// [`MAX_MANEUVERS`] (the controller's noisy warm steps reuse one buffer).
+pub(crate) fn maneuvers_into(
+    x_tilde: &State,
+    target: &State,
+    dt: f64,
+    d_set: &TurnRateSet,
+    workspace: &Workspace,
+    out: &mut Vec<Maneuver>,
+) -> Result<()> {
+    out.clear();
     check_state("x_tilde", x_tilde)?;
     check_state("target", target)?;
     check_positive("dt", dt)?;
@@ -161,11 +180,13 @@ pub fn maneuvers(
         terminal_tol: TERMINAL_TOL * scale,
     };
 
-    // (candidate heading gamma, j) pairs
-    let mut headings: Vec<(f64, i64, Direction)> = Vec::new();
+    // (candidate heading gamma, j) pairs: at most four (the range of j spans at most 3)
+    let mut headings = [(0.0, 0i64, Direction::Forward); 4];
+    let mut n_headings = 0;
     if delta == 0.0 {
-        headings.push((x_tilde[2], 0, Direction::Forward));
-        headings.push((target[2], 0, Direction::Forward));
+        headings[0] = (x_tilde[2], 0, Direction::Forward);
+        headings[1] = (target[2], 0, Direction::Forward);
+        n_headings = 2;
     } else {
         let gamma0 = diff[1].atan2(diff[0]);
         // |gamma0 + j pi - x3*| <= pi (+ tol): j in [(x3* - pi - gamma0)/pi, (x3* + pi - gamma0)/pi]
@@ -180,13 +201,15 @@ pub fn maneuvers(
                 } else {
                     Direction::Backward
                 };
-                headings.push((gamma, j, dir));
+                headings[n_headings] = (gamma, j, dir);
+                n_headings += 1;
             }
         }
     }
 
-    let mut found: Vec<(f64, i64, usize, Maneuver)> = Vec::new();
-    for &(gamma, j, direction) in &headings {
+    // the sort key (total turning, j, split) of each maneuver pushed to `out`
+    let mut keys = [(0.0, 0i64, 0usize); MAX_MANEUVERS];
+    for &(gamma, j, direction) in &headings[..n_headings] {
         let d1 = gamma - x_tilde[2];
         let d2 = target[2] - gamma;
         let sign = match direction {
@@ -205,33 +228,40 @@ pub fn maneuvers(
                 Split::Drive => [rot(d1), drive(0.5 * delta), drive(0.5 * delta), rot(d2)],
             };
             if let Some(states) = check.admissible(x_tilde, &inputs) {
-                if found.iter().any(|(.., m)| m.inputs == inputs) {
+                if out.iter().any(|m| m.inputs == inputs) {
                     continue;
                 }
-                found.push((
-                    d1.abs() + d2.abs(),
-                    j,
-                    k,
-                    Maneuver {
-                        inputs,
-                        states,
-                        direction,
-                        split,
-                        heading: gamma,
-                    },
-                ));
+                keys[out.len()] = (d1.abs() + d2.abs(), j, k);
+                out.push(Maneuver {
+                    inputs,
+                    states,
+                    direction,
+                    split,
+                    heading: gamma,
+                });
             }
         }
     }
-    if found.is_empty() {
+    if out.is_empty() {
         return Err(Error::NoAdmissibleInput(format!(
             "no Lemma 2 maneuver passed the set checks from x_tilde = ({}, {}, {}) \
              (numerical breakdown; Lemma 2 guarantees one)",
             x_tilde[0], x_tilde[1], x_tilde[2]
         )));
     }
-    found.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
-    Ok(found.into_iter().map(|(.., m)| m).collect())
+    // stable insertion sort by key (no allocation)
+    let cmp = |a: &(f64, i64, usize), b: &(f64, i64, usize)| {
+        a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2))
+    };
+    for i in 1..out.len() {
+        let mut j = i;
+        while j > 0 && cmp(&keys[j - 1], &keys[j]) == std::cmp::Ordering::Greater {
+            keys.swap(j - 1, j);
+            out.swap(j - 1, j);
+            j -= 1;
+        }
+    }
+    Ok(())
 }
 
 /// The set checks of (15) for one candidate.

@@ -26,7 +26,13 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
+/// One test (the counter is global: tests running in parallel threads would count each other).
 #[test]
+fn warm_steps_do_not_allocate() {
+    warm_nominal_step_does_not_allocate();
+    warm_noisy_step_does_not_allocate();
+}
+
 fn warm_nominal_step_does_not_allocate() {
     for n in [1usize, 5] {
         let mut c = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
@@ -53,5 +59,36 @@ fn warm_nominal_step_does_not_allocate() {
         );
         // the steps did solve QPs (the count is not vacuous)
         assert!(counted.iter().map(|&(_, q)| q).sum::<usize>() >= 10);
+    }
+}
+
+/// The same for warm steps from disturbed states (every step non-nominal: the candidate is the
+/// cheaper of the re-anchored shift and the guesses (24), built in reused buffers).
+fn warm_noisy_step_does_not_allocate() {
+    for n in [1usize, 5] {
+        let mut c = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+        let mut x = State::new(-1.5, 1.5, std::f64::consts::FRAC_PI_2);
+        let mut sign = 1.0;
+        let mut step = |c: &mut Controller, x: &mut State, sign: &mut f64| {
+            let u = c.step(x).unwrap();
+            *x = c.ocp().model().f(x, &u);
+            // a disturbance of 1e-4 m, alternating in sign, never outside C here
+            *x += State::new(1e-4 * *sign, -1e-4 * *sign, 1e-4);
+            *sign = -*sign;
+        };
+        for _ in 0..3 {
+            step(&mut c, &mut x, &mut sign);
+        }
+        let mut counted = Vec::new();
+        for _ in 0..10 {
+            let before = ALLOCS.load(Ordering::SeqCst);
+            step(&mut c, &mut x, &mut sign);
+            counted.push(ALLOCS.load(Ordering::SeqCst) - before);
+            assert!(!c.last_step().unwrap().nominal);
+        }
+        assert!(
+            counted.iter().all(|&a| a == 0),
+            "N={n}: allocations per noisy warm step {counted:?}"
+        );
     }
 }

@@ -69,7 +69,7 @@ fn warm_noisy_step_does_not_allocate() {
         let mut c = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
         let mut x = State::new(-1.5, 1.5, std::f64::consts::FRAC_PI_2);
         let mut sign = 1.0;
-        let mut step = |c: &mut Controller, x: &mut State, sign: &mut f64| {
+        let step = |c: &mut Controller, x: &mut State, sign: &mut f64| {
             let u = c.step(x).unwrap();
             *x = c.ocp().model().f(x, &u);
             // a disturbance of 1e-4 m, alternating in sign, never outside C here

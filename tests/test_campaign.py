@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import random
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -311,3 +312,281 @@ def test_nominal_loop_from_pentagon_start_756_stays_in_x() -> None:
     rec = C.closed_loop(s.controller(5), s, x0, 80, index=756)
     assert rec["errors"] == [], rec["errors"]
     assert rec["violating_steps"] == 0 and rec["converged"]
+
+
+# --- edges study (issue 10) -----------------------------------------------------------------
+#
+# Targets ON an edge or AT a vertex of C, starts on the boundary, measured states disturbed
+# around each tolerance, beta below and above q/r. The tests on `edges_report` and the issue's
+# reproducers are regression tests of issue 10: they fail on a core that rejects (or produces)
+# states a few 1e-9 m outside C.
+
+EDGE_TINY: dict[str, Any] = {
+    "horizons": (1, 3),
+    "starts": 1,
+    "seed": 0,
+    "steps": 80,
+    "polygons": 1,
+    "progress": False,
+}
+
+
+@pytest.fixture(scope="module")
+def edges_report() -> dict[str, Any]:
+    # the issue's edge target (0.5, 2, 1) and corner target (2, 2, pi/4), a target at a vertex
+    # and one on an edge of a random triangle; 1 start each, N = 1 and 3, every case (beta 10,
+    # beta 1.01 q/r, 6 disturbance levels): 4 x 2 x 8 = 64 closed loops
+    return C.run_edges(targets=C.QUICK_EDGE_TARGETS, workers=2, **EDGE_TINY)
+
+
+def _failures(rep: dict[str, Any]) -> str:
+    s = rep["summary"]
+    lines = [f"{n} x {m}" for m, n in s["messages"][:5]]
+    lines += [
+        f"{f['target']} N={f['horizon']} {f['case']} start {f['index']}: {f['what']}"
+        for f in s["failing"][:10]
+    ]
+    return "\n".join(lines)
+
+
+def test_edge_targets_cover_edges_corners_and_polygon_vertices() -> None:
+    ts = C.edge_targets(seed=0, polygons=6)
+    by = {f: [t for t in ts if t.family == f] for f in C.EDGE_FAMILIES}
+    assert len(by["box_edge"]) == 20 and len(by["box_corner"]) == 24
+    assert len(by["polygon_vertex"]) == len(by["polygon_edge"]) == 12
+    assert len({t.name for t in ts}) == len(ts)
+    # the issue's targets
+    names = {t.name: t for t in ts}
+    assert names["box_edge:top:oblique"].setup.target == (0.5, 2.0, 1.0)
+    assert names["box_corner:ne:diagonal_out"].setup.target == (2.0, 2.0, math.pi / 4)
+    # all four edges and corners of the box, headings into the wall and along it
+    edges = {
+        (t.setup.target[0] in (-2.0, 2.0), t.setup.target[:2]) for t in by["box_edge"]
+    }
+    assert len(edges) == 4
+    corners = {t.setup.target[:2] for t in by["box_corner"]}
+    assert corners == {(2.0, 2.0), (-2.0, 2.0), (-2.0, -2.0), (2.0, -2.0)}
+    into = names["box_edge:right:into"].setup.target
+    assert (
+        into[2] == 0.0
+        and abs(names["box_edge:right:along+"].setup.target[2]) == math.pi / 2
+    )
+    for t in ts:
+        ws = t.setup.workspace()
+        p = np.array(t.setup.target[:2])
+        c = float(np.max(ws.normals @ p - ws.offsets))
+        if t.on_boundary:
+            assert abs(c) <= 1e-15, (
+                t.name,
+                c,
+            )  # exactly on the boundary (up to rounding)
+        else:
+            assert -1e-5 - 1e-15 <= c < 0.0, (t.name, c)
+    # random polygons: 3-8 vertices, convex; targets exactly at a vertex / on an edge
+    counts = {len(t.setup.vertices) for t in by["polygon_vertex"]}
+    assert counts == {3, 4, 5, 6, 7, 8}
+    for t in by["polygon_vertex"]:
+        assert t.setup.target[:2] in t.setup.vertices
+    for t in by["polygon_edge"]:
+        v = np.array(t.setup.vertices)
+        p = np.array(t.setup.target[:2])
+        e = np.roll(v, -1, axis=0) - v
+        cross = e[:, 0] * (p - v)[:, 1] - e[:, 1] * (p - v)[:, 0]
+        i = int(np.argmin(np.abs(cross)))
+        lam = float(np.dot(p - v[i], e[i]) / np.dot(e[i], e[i]))
+        assert abs(cross[i]) <= 1e-14 and 0.1 <= lam <= 0.9
+        assert t.setup.target[:2] not in t.setup.vertices
+    assert C.edge_targets(seed=0, polygons=6) == ts  # deterministic
+    assert C.random_polygon(1, 0) != C.random_polygon(0, 0)
+    with pytest.raises(ValueError, match="unknown edge family"):
+        C.edge_targets(families=["nope"])
+
+
+def test_edge_starts_on_edges_at_vertices_and_inside() -> None:
+    t = {x.name: x for x in C.edge_targets(polygons=2)}["polygon_vertex:p1:t0"]
+    ws = t.setup.workspace()
+    starts = [C.edge_start(t, i, seed=0) for i in range(12)]
+    assert starts == [C.edge_start(t, i, seed=0) for i in range(12)]
+    assert starts != [C.edge_start(t, i, seed=1) for i in range(12)]
+    kinds = [k for _, k in starts]
+    assert {kinds.count(k) for k in C.START_KINDS} == {4}
+    verts = {tuple(v) for v in t.setup.vertices}
+    for x0, kind in starts:
+        c = float(np.max(ws.normals @ np.array(x0[:2]) - ws.offsets))
+        if kind == "interior":
+            assert c < 0.0
+        else:
+            assert abs(c) <= 1e-15
+        assert (x0[:2] in verts) == (kind == "vertex")
+        assert abs(x0[2] - t.setup.target[2]) <= math.pi
+
+
+def test_disturbances_have_their_size_and_push_outward() -> None:
+    t = {x.name: x for x in C.edge_targets(polygons=0)}["box_edge:top:oblique"]
+    geom = C._Geometry(t.setup)
+    x = np.array(t.setup.target)
+    rng = np.random.default_rng(0)
+    for s in C.EDGE_LEVELS:
+        d = C.disturbance(geom, x, s, "outward", rng)
+        assert np.linalg.norm(d) == pytest.approx(s, rel=1e-12)
+        assert float(geom.outside((x + d)[:2])) == pytest.approx(s, rel=1e-6)
+        r = C.disturbance(geom, x, s, "random", rng)
+        assert np.linalg.norm(r) == pytest.approx(s, rel=1e-12) and r[2] != 0.0
+    assert not C.disturbance(geom, x, 0.0, "none", rng).any()
+    # both modes at every level over two starts, and never for undisturbed cases
+    for k, case in enumerate(c for c in C.EDGE_CASES if c.level):
+        assert {C.edge_mode(case, i) for i in (0, 1)} == {"outward", "random"}
+        assert C.edge_mode(case, k) == "outward"
+    assert C.edge_mode(C.EDGE_CASES[0], 0) == "none"
+    assert [c.level for c in C.EDGE_CASES if c.level] == list(C.EDGE_LEVELS)
+    assert [c.theorem_beta for c in C.EDGE_CASES if not c.level] == [False, True]
+
+
+def test_edges_study_never_raises(edges_report: dict[str, Any]) -> None:
+    t = edges_report["summary"]["totals"]
+    assert t["runs"] == 64 and t["boundary_runs"] == 64
+    # the only exceptions allowed: measurements outside C by the state tolerance itself (to
+    # 1e-12, where rounding decides), which the loop then projects
+    assert t["stuck_runs"] == 0, _failures(edges_report)
+    assert t["exceptions"] == t["borderline_exceptions"], _failures(edges_report)
+    assert t["incomplete_runs"] == 0
+
+
+def test_edges_study_stays_in_c(edges_report: dict[str, Any]) -> None:
+    t = edges_report["summary"]["totals"]
+    assert t["outside_runs"] == 0, _failures(edges_report)  # the path the robot drives
+    assert t["plan_outside_runs"] == 0, _failures(
+        edges_report
+    )  # the controller's own arc
+    assert t["inadmissible_runs"] == 0, _failures(edges_report)  # inputs in U∩D
+
+
+def test_edges_study_decrease_with_theorem_beta(edges_report: dict[str, Any]) -> None:
+    d = edges_report["summary"]["totals"]["decrease"]
+    assert d["beta_at_or_above"]["runs"] == 8 and d["beta_below"]["runs"] == 8
+    assert d["beta_at_or_above"]["failure_runs"] == 0, _failures(edges_report)
+
+
+def test_edges_report_structure(edges_report: dict[str, Any], tmp_path: Path) -> None:
+    rep = edges_report
+    assert {"config", "engine", "targets", "summary", "runs", "step_time_us"} <= set(
+        rep
+    )
+    assert len(rep["runs"]) == 64 and len(rep["targets"]) == 4
+    for t in rep["targets"]:
+        assert t["beta"] == 10.0 < t["beta_min"]  # the paper's beta is below q/r
+    runs = rep["runs"]
+    assert {r["case"] for r in runs} == {c.name for c in C.EDGE_CASES}
+    for r in runs:
+        assert r["beta_ok"] == (r["case"] == "nominal_theorem_beta")
+        assert (r["decrease_failures"] is None) == (r["level"] > 0)
+        assert (r["mode"] == "none") == (r["level"] == 0)
+        assert r["clipped_steps"] == 0 or r["level"] >= C.STATE_TOLERANCE
+        assert r["raw_outside_max"] <= C.STATE_TOLERANCE + C.RAW_MARGIN
+    s = rep["summary"]
+    assert (
+        sum(r["runs"] for r in s["by_case"])
+        == 64
+        == sum(r["runs"] for r in s["by_level"])
+    )
+    assert sum(r["runs"] for r in s["by_horizon"]) == 64
+    shuffled = runs[:]
+    random.Random(2).shuffle(shuffled)
+    assert C.summarize_edges(shuffled) == s  # order-independent
+    paths = C.write_edges_report(rep, tmp_path / "edges")
+    assert json.loads(paths["json"].read_text())["summary"]["totals"] == s["totals"]
+    md = paths["markdown"].read_text()
+    assert "## Summary" in md and "## By disturbance level" in md and "verdict" in md
+    assert md.count("\n| box_corner |") == 1 + 8 + 2  # by family, by case, by horizon
+
+
+def test_edge_items_do_not_depend_on_threads() -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    tl = C.edge_targets(polygons=0, names=["box_corner:ne:diagonal_out"])
+    items = C.edge_items(tl, [1], 2, 0, 20, C.EDGE_CASES[:3], chunk=1)
+    seq = [C.run_edge_item(it) for it in items]
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        par = list(pool.map(C.run_edge_item, items))
+    assert C.deterministic(par) == C.deterministic(seq)
+    assert sum(len(r) for r in seq) == sum(it.runs for it in items) == 6
+
+
+@pytest.mark.parametrize(
+    ("target", "horizon", "x0", "theorem_beta"),
+    [
+        ((0.5, 2.0, 1.0), 3, (0.0, 0.0, 0.0), False),
+        ((0.5, 2.0, 1.0), 3, (0.0, 0.0, 0.0), True),
+        ((2.0, 2.0, math.pi / 4), 3, (-1.5, 1.5, math.pi / 2), False),
+        ((2.0, 2.0, math.pi / 4), 3, (-1.5, -1.5, math.pi), False),
+        ((2.0, 2.0, math.pi / 4), 3, (1.5, -1.5, 0.0), False),
+    ],
+)
+def test_issue_10_reproducers(
+    target: tuple[float, float, float],
+    horizon: int,
+    x0: tuple[float, float, float],
+    theorem_beta: bool,
+) -> None:
+    # the issue's commands: tmpc.simulate(ctrl, x0, steps=80) raised "x_k is outside the
+    # workspace C" a few 1e-9 m outside
+    s = replace(C.SETUPS["paper"], name="issue10", target=target)
+    if theorem_beta:
+        s = replace(s, beta=1.01 * C._beta_min(s))
+    ctrl = s.controller(horizon)
+    try:
+        cl = tmpc.simulate(ctrl, x0, steps=80)
+    except (tmpc.TmpcError, tmpc.SolverError) as exc:
+        step = getattr(exc, "step", None)
+        pytest.fail(f"simulate raised (step {step}): {exc}")
+    assert cl.max_violation <= C.VIOLATION_TOL
+    geom = C._Geometry(s)
+    arcs = geom.arcs(cl.x[:-1], cl.u)
+    assert (
+        float(geom.outside(arcs[..., :2]).max()) <= C.VIOLATION_TOL
+    )  # independent check
+    assert float(geom.error(cl.x[-1])) <= C.CONVERGENCE_TOL
+    if theorem_beta:
+        assert np.all(cl.decrease_margin >= -1e-9 * np.maximum(1.0, cl.value[:-1]))
+
+
+@pytest.mark.parametrize("name", ["box_edge:top:oblique", "box_corner:ne:diagonal_out"])
+def test_measurements_pushed_outward_at_the_target_are_accepted(name: str) -> None:
+    # the robot parked at a boundary target, every measurement pushed through the wall by
+    # 1e-10 .. 1e-6 (at most the state tolerance: given to the controller as it is)
+    t = {x.name: x for x in C.edge_targets(polygons=0)}[name]
+    ctrl = C._edge_controller(t.setup, 1, False)
+    bad = []
+    for k, s in enumerate(C.EDGE_LEVELS):
+        if s > C.STATE_TOLERANCE:
+            continue
+        case = C.EdgeCase(f"disturbed_{s:g}", level=s)
+        assert C.edge_mode(case, k) == "outward"
+        rec = C.edge_loop(ctrl, t, t.setup.target, 10, case, None, k)
+        if rec["stuck"] or rec["outside_steps"] or rec["plan_outside_steps"]:
+            bad.append(f"{s:g}: {rec['exceptions']} exceptions {rec['errors'][:1]}, "
+                       f"outside excess {rec['outside_excess']}")  # fmt: skip
+        assert 0.0 < rec["raw_outside_max"] <= C.STATE_TOLERANCE + C.RAW_MARGIN
+    assert not bad, "\n".join(bad)
+
+
+def test_edges_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "edges"
+    argv = [
+        "--out",
+        str(out),
+        "--edges",
+        "--quick",
+        "--horizons",
+        "1",
+        "--workers",
+        "1",
+    ]
+    assert C.main([*argv, "--families", "box_corner", "--steps", "20", "--quiet"]) == 0
+    assert {p.name for p in out.iterdir()} == {"edges.json", "edges.md"}
+    text = capsys.readouterr().out
+    assert "edges study (issue 10):" in text and "- closed loops: 8 (8 with" in text
+    assert json.loads((out / "edges.json").read_text())["config"]["targets"] == 1
+    assert C.main([*argv, "--faults"]) == 2
+    assert C.main([*argv, "--families", "nope"]) == 2
+    assert C.main([*argv, "--polygons", "-1"]) == 2

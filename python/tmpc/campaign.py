@@ -1,7 +1,8 @@
 """Randomized closed-loop campaigns, faults and disturbances (issue 6).
 
 ``python -m tmpc campaign --out DIR [--starts 1000] [--seed 0] [--setups paper,wide,pentagon]
-[--horizons 1 3 5] [--steps 80] [--workers N] [--scheduler ADDRESS] [--quick] [--faults]``
+[--horizons 1 3 5] [--steps 80] [--workers N] [--scheduler ADDRESS] [--quick] [--faults]
+[--edges [--polygons P] [--families F,...]] [--check]``
 
 For every setup of :data:`SETUPS` and every horizon ``N``, the closed loop (20) is run from
 ``--starts`` random initial states in X∩E: positions uniform in the workspace C (rejection
@@ -46,8 +47,31 @@ simulated robot itself is not clipped: how far its true continuous-time path lea
 reported as ``plant_max_outside``. Any exception the controller raises for a measured state in
 X∩E is recorded in ``errors`` (the goal, and what the tests check, is none).
 
+**Edges study** (issue 10; ``--edges [--starts K] [--polygons P] [--families F,...]``, run
+instead of the random campaign, :func:`run_edges`): targets ON an edge or AT a vertex of C,
+where the old campaign never put one (:func:`edge_targets`): the four edges and four corners
+of the box C = [-2, 2]^2 with headings into the walls, along them, inward and oblique (the
+issue's (0.5, 2, 1) and (2, 2, pi/4) among them), targets exactly at a vertex and exactly on
+an edge (a convex combination of two vertices) of seeded random convex polygons with 3-8
+vertices, and controls 1e-9 to 1e-5 m inside. Starts (:func:`edge_start`) on an edge, at a
+vertex or inside. Every start runs the undisturbed loop with the paper's beta = 10 < q/r and
+with beta = 1.01 q/r, and a loop per measurement disturbance of size 1e-10 ... 1e-5
+(:data:`EDGE_LEVELS`; pushed outward through the nearest wall, or in a random direction).
+Measurements outside C by at most the controller's state tolerance (1e-6) are given to the
+controller as they are: accepting them is part of the test; only further out does the
+campaign project them onto C. Per run: ``stuck`` (the controller raised; every exception
+counted with its message), the path the robot drives outside C beyond its bound (dense numpy
+check), the controller's own arc outside C, inadmissible inputs, (25) at undisturbed loops
+split by beta < q/r and beta >= q/r, and convergence. Sizes: ``len(targets) * len(horizons) *
+K * 8`` loops (default 90 targets, N = 1, 3, 5, K = 5: 10,800 loops, 10,080 with a boundary
+target). Writes ``edges.json`` and ``edges.md``; ``--check`` exits 1 unless no run was stuck,
+nothing left C beyond its bound, every input was admissible and (25) held wherever
+beta >= q/r. Forward compatible: the controller gets ``state_tolerance=1e-6`` where the core
+takes it, and ``StepInfo.projection`` is read with ``getattr``.
+
 Python API: :func:`run_campaign`, :func:`run_faults`, :func:`write_report`,
-:func:`plot_starts`, :func:`sample_starts`, :func:`closed_loop`, :func:`main`.
+:func:`plot_starts`, :func:`sample_starts`, :func:`closed_loop`, :func:`run_edges`,
+:func:`edge_loop`, :func:`write_edges_report`, :func:`main`.
 """
 
 from __future__ import annotations
@@ -73,24 +97,45 @@ __all__ = [
     "CONVERGENCE_TOL",
     "DECREASE_REL_TOL",
     "DENSE_SAMPLES",
+    "EDGE_CASES",
+    "EDGE_FAMILIES",
+    "EDGE_LEVELS",
     "FAULT_CASES",
     "NOMINAL",
+    "QUICK_EDGE_TARGETS",
     "SETUPS",
+    "STATE_TOLERANCE",
     "TAIL_STEPS",
     "VIOLATION_TOL",
     "Case",
+    "EdgeCase",
+    "EdgeItem",
+    "EdgeTarget",
     "Setup",
     "WorkItem",
     "closed_loop",
     "deterministic",
+    "disturbance",
+    "edge_items",
+    "edge_loop",
+    "edge_mode",
+    "edge_start",
+    "edge_targets",
+    "edges_ok",
+    "format_edges_markdown",
     "main",
     "plot_starts",
+    "random_polygon",
     "run_campaign",
+    "run_edge_item",
+    "run_edges",
     "run_faults",
     "run_item",
     "sample_starts",
     "summarize",
+    "summarize_edges",
     "work_items",
+    "write_edges_report",
     "write_report",
 ]
 
@@ -777,13 +822,18 @@ def _progress(label: str, enabled: bool) -> Callable[[int, int, int, int], None]
 
 
 def _execute(
-    items: Sequence[WorkItem],
+    items: Sequence[Any],
     workers: int | None,
     client: Any,
     progress: bool,
     label: str,
+    fn: Callable[[Any], list[dict[str, Any]]] = run_item,
 ) -> list[dict[str, Any]]:
-    """Run the items locally or with Dask; return all records (in item order)."""
+    """Run ``fn`` on the items locally or with Dask; return all records (in item order).
+
+    ``fn`` is :func:`run_item` for :class:`WorkItem` s and :func:`run_edge_item` for
+    :class:`EdgeItem` s; every item has a ``runs`` attribute (closed loops, for progress).
+    """
     total_runs = sum(it.runs for it in items)
     report = _progress(label, progress)
     results: list[list[dict[str, Any]]]
@@ -791,7 +841,7 @@ def _execute(
     if client is not None:
         from distributed import as_completed
 
-        futures = client.map(run_item, list(items), pure=False)
+        futures = client.map(fn, list(items), pure=False)
         for fut in as_completed(futures):
             done += 1
             runs += len(fut.result())
@@ -800,7 +850,7 @@ def _execute(
     elif workers == 1:
         results = []
         for it in items:
-            results.append(run_item(it))
+            results.append(fn(it))
             done += 1
             runs += it.runs
             report(done, len(items), runs, total_runs)
@@ -808,7 +858,7 @@ def _execute(
         n = workers or os.cpu_count() or 1
         ctx = multiprocessing.get_context("spawn")
         with cf.ProcessPoolExecutor(max_workers=n, mp_context=ctx) as pool:
-            futs = {pool.submit(run_item, it): k for k, it in enumerate(items)}
+            futs = {pool.submit(fn, it): k for k, it in enumerate(items)}
             slots: list[list[dict[str, Any]] | None] = [None] * len(items)
             for f in cf.as_completed(futs):
                 slots[futs[f]] = f.result()
@@ -1173,6 +1223,1055 @@ def run_faults(
     return rep
 
 
+# --- edges study (issue 10) ----------------------------------------------------------------
+
+#: Sizes of the measurement disturbances of the edges study: the Euclidean norm of the additive
+#: offset of (x1 [m], x2 [m], x3 [rad]), around each tolerance of the core.
+EDGE_LEVELS: tuple[float, ...] = (1e-10, 1e-9, 1e-8, 1e-7, 1e-6, 1e-5)
+#: A measured state outside C by at most this much is passed to the controller as it is: the
+#: controller accepts it and projects it onto X∩E (``Controller(state_tolerance=...)``). Further
+#: out, the campaign (acting as the state estimator) projects it onto C first.
+STATE_TOLERANCE: float = 1e-6
+#: Measurements outside C by up to ``STATE_TOLERANCE + RAW_MARGIN`` are given to the controller
+#: as they are, and an exception for one within ``RAW_MARGIN`` of ``STATE_TOLERANCE`` counts
+#: as ``borderline``, not as stuck: an outward push of exactly 1e-6 from a point on an edge
+#: lands on the tolerance up to rounding (2 + 1e-6 is 1.0000000001e-6 above 2 in floating
+#: point), where the core and numpy may also round the constraint value apart.
+RAW_MARGIN: float = 1e-12
+#: Seeded random convex polygons of the edges study (``--quick``: 1).
+EDGE_POLYGONS: int = 10
+#: Starts per target and horizon of the edges study (``--quick``: 1).
+EDGE_STARTS: int = 5
+#: Starts per edges work item (each start runs every case of :data:`EDGE_CASES`).
+EDGE_CHUNK: int = 2
+#: Controllers kept per worker thread by the edges study (least recently used are dropped).
+EDGE_CACHE: int = 6
+#: Families of edge targets: on an edge or at a vertex of the box C = [-2, 2]^2 or of a random
+#: convex polygon, and controls just inside an edge or a corner of the box.
+EDGE_FAMILIES: tuple[str, ...] = (
+    "box_edge",
+    "box_corner",
+    "polygon_vertex",
+    "polygon_edge",
+    "near_edge",
+    "near_corner",
+)
+#: Targets of ``--edges --quick``: the issue's edge and corner targets, and the first vertex
+#: and edge target of the first random polygon.
+QUICK_EDGE_TARGETS: tuple[str, ...] = (
+    "box_edge:top:oblique",
+    "box_corner:ne:diagonal_out",
+    "polygon_vertex:p0:t0",
+    "polygon_edge:p0:t2",
+)
+#: Kinds of start: on an edge, at a vertex, uniform in the interior of C.
+START_KINDS: tuple[str, ...] = ("edge", "vertex", "interior")
+
+_BOX_VERTICES: tuple[tuple[float, float], ...] = (
+    (-2.0, -2.0),
+    (2.0, -2.0),
+    (2.0, 2.0),
+    (-2.0, 2.0),
+)
+
+
+@dataclass(frozen=True)
+class EdgeTarget:
+    """A target on the boundary of C (or, for the controls, just inside it).
+
+    Attributes
+    ----------
+    name : str
+        Unique name, ``family:where:heading`` (e.g. ``box_edge:top:oblique``).
+    family : str
+        One of :data:`EDGE_FAMILIES`.
+    setup : Setup
+        Robot, workspace, target and weights; ``setup.beta`` is the paper's 10 (below q/r).
+    heading : str
+        Kind of target heading (``into`` the wall, ``along+``/``along-`` it, ``inward``,
+        ``oblique``, ``diagonal_out``, ``random``, ...).
+    on_boundary : bool
+        The target lies exactly on an edge or at a vertex (False for the ``near_*`` controls).
+    """
+
+    name: str
+    family: str
+    setup: Setup
+    heading: str
+    on_boundary: bool
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready description (without the setup's weights)."""
+        return {
+            "name": self.name,
+            "family": self.family,
+            "heading_kind": self.heading,
+            "on_boundary": self.on_boundary,
+            "target": list(self.setup.target),
+            "vertices": [list(v) for v in self.setup.vertices],
+        }
+
+
+@dataclass(frozen=True)
+class EdgeCase:
+    """One closed loop per start of the edges study.
+
+    Attributes
+    ----------
+    name : str
+        Key in the report.
+    theorem_beta : bool
+        ``beta = 1.01 q/r`` (Theorem 6 holds) instead of the setup's ``beta = 10`` (below q/r).
+    level : float
+        Size of the measurement disturbance (0: the undisturbed closed loop (20), where (25) is
+        checked). A disturbed loop adds an offset of this Euclidean norm to every measured state:
+        along the outward normal of the edge of C nearest to the true position (``outward``), or
+        in a uniformly random direction of R^3 (``random``); the mode alternates with the start
+        index and the level, see :func:`edge_mode`.
+    """
+
+    name: str
+    theorem_beta: bool = False
+    level: float = 0.0
+
+
+#: Cases of every start: the undisturbed loop with beta below q/r and with beta = 1.01 q/r,
+#: and one disturbed loop (beta below q/r) per level of :data:`EDGE_LEVELS`.
+EDGE_CASES: tuple[EdgeCase, ...] = (
+    EdgeCase("nominal"),
+    EdgeCase("nominal_theorem_beta", theorem_beta=True),
+    *(EdgeCase(f"disturbed_{s:g}", level=s) for s in EDGE_LEVELS),
+)
+
+
+def _wrap(a: float) -> float:
+    """``a`` reduced to [-pi, pi]."""
+    return math.remainder(float(a), 2.0 * math.pi)
+
+
+def _angle(v: np.ndarray) -> float:
+    return math.atan2(float(v[1]), float(v[0]))
+
+
+def _edge_setup(
+    name: str,
+    vertices: Sequence[Sequence[float]],
+    target: Sequence[float],
+) -> Setup:
+    base = SETUPS["paper"]
+    verts = tuple((float(a), float(b)) for a, b in vertices)
+    return replace(
+        base,
+        name=name,
+        description=f"Section VI robot and weights, {len(verts)} vertices, x* = "
+        f"({target[0]:.6g}, {target[1]:.6g}, {target[2]:.6g})",
+        vertices=verts,
+        target=_triple(target),
+    )
+
+
+def random_polygon(seed: int, index: int) -> tuple[tuple[float, float], ...]:
+    """A seeded random convex polygon (counter-clockwise), with ``3 + index % 6`` vertices.
+
+    Vertices on a circle of radius 1.6-2.4 m (angular gaps 0.5-1.5 relative, none above
+    pi - 0.25), stretched by 0.6-1 along one axis, rotated and shifted by up to 0.3 m; interior
+    angles of at least 0.3 rad, edges of at least 0.3 m.
+    """
+    nv = 3 + index % 6
+    rng = np.random.default_rng(
+        np.random.SeedSequence([int(seed), _stable_id("edges-polygon"), int(index)])
+    )
+    while True:
+        gaps = rng.uniform(0.5, 1.5, nv)
+        gaps *= 2.0 * math.pi / gaps.sum()
+        th = rng.uniform(0.0, 2.0 * math.pi) + np.concatenate(
+            [[0.0], np.cumsum(gaps[:-1])]
+        )
+        rad = rng.uniform(1.6, 2.4)
+        aspect = rng.uniform(0.6, 1.0)
+        phi = rng.uniform(0.0, 2.0 * math.pi)
+        shift = rng.uniform(-0.3, 0.3, 2)
+        if gaps.max() > math.pi - 0.25:
+            continue
+        p = rad * np.column_stack([np.cos(th), aspect * np.sin(th)])
+        rot = np.array(
+            [[math.cos(phi), -math.sin(phi)], [math.sin(phi), math.cos(phi)]]
+        )
+        v = shift + p @ rot.T
+        e = np.roll(v, -1, axis=0) - v
+        f = np.roll(e, 1, axis=0)  # edge into each vertex
+        cross = f[:, 0] * e[:, 1] - f[:, 1] * e[:, 0]
+        cosang = -np.einsum("ij,ij->i", f, e) / (
+            np.linalg.norm(f, axis=1) * np.linalg.norm(e, axis=1)
+        )
+        interior = np.arccos(np.clip(cosang, -1.0, 1.0))
+        if (
+            np.all(cross > 0.0)
+            and interior.min() >= 0.3
+            and np.linalg.norm(e, axis=1).min() >= 0.3
+        ):
+            return tuple((float(a), float(b)) for a, b in v)
+
+
+_EDGE_HEADINGS: tuple[str, ...] = (
+    "into",
+    "along+",
+    "along-",
+    "inward",
+    "oblique",
+    "random",
+)
+_VERTEX_HEADINGS: tuple[str, ...] = (
+    "bisector_out",
+    "into_next",
+    "along_next",
+    "along_prev",
+    "inward",
+    "random",
+)
+
+
+def _normals(v: np.ndarray) -> np.ndarray:
+    e = np.roll(v, -1, axis=0) - v
+    n = np.column_stack([e[:, 1], -e[:, 0]])
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def _edge_heading(kind: str, normal: np.ndarray, rng: np.random.Generator) -> float:
+    a = _angle(normal)
+    offsets = {"into": 0.0, "along+": 0.5 * math.pi, "along-": -0.5 * math.pi}
+    if kind in offsets:
+        return _wrap(a + offsets[kind])
+    if kind == "inward":
+        return _wrap(a + math.pi)
+    if kind == "oblique":  # the issue's 1.0 at the top edge, rotated with the edge
+        return _wrap(1.0 + (a - 0.5 * math.pi))
+    return float(rng.uniform(-math.pi, math.pi))
+
+
+def _vertex_heading(
+    kind: str, v: np.ndarray, j: int, rng: np.random.Generator
+) -> float:
+    n = _normals(v)
+    nv = len(v)
+    n_prev, n_next = n[(j - 1) % nv], n[j]
+    if kind == "bisector_out":
+        return _angle(n_prev + n_next)
+    if kind == "into_next":
+        return _angle(n_next)
+    if kind == "along_next":
+        return _angle(v[(j + 1) % nv] - v[j])
+    if kind == "along_prev":
+        return _angle(v[(j - 1) % nv] - v[j])
+    if kind == "inward":
+        return _wrap(_angle(n_prev + n_next) + math.pi)
+    return float(rng.uniform(-math.pi, math.pi))
+
+
+def _box_targets() -> list[EdgeTarget]:
+    out = []
+    verts = _BOX_VERTICES
+    edges = (  # (name, point on the edge, outward normal)
+        ("top", (0.5, 2.0), (0.0, 1.0)),
+        ("right", (2.0, -0.7), (1.0, 0.0)),
+        ("bottom", (-1.3, -2.0), (0.0, -1.0)),
+        ("left", (-2.0, 0.9), (-1.0, 0.0)),
+    )
+    rng = np.random.default_rng(0)  # not drawn from: the box has no random headings
+    for where, p, nrm in edges:
+        for kind in _EDGE_HEADINGS[:-1]:
+            h = _edge_heading(kind, np.array(nrm), rng)
+            name = f"box_edge:{where}:{kind}"
+            out.append(
+                EdgeTarget(
+                    name, "box_edge", _edge_setup(name, verts, (*p, h)), kind, True
+                )
+            )
+    corners = (  # (name, corner, outward diagonal)
+        ("ne", (2.0, 2.0), 0.25 * math.pi),
+        ("nw", (-2.0, 2.0), 0.75 * math.pi),
+        ("sw", (-2.0, -2.0), -0.75 * math.pi),
+        ("se", (2.0, -2.0), -0.25 * math.pi),
+    )
+    kinds = (  # heading relative to the outward diagonal
+        ("diagonal_out", 0.0),
+        ("into_wall_a", -0.25 * math.pi),
+        ("into_wall_b", 0.25 * math.pi),
+        ("along_wall_a", 0.75 * math.pi),
+        ("along_wall_b", -0.75 * math.pi),
+        ("diagonal_in", math.pi),
+    )
+    for where, p, d in corners:
+        for kind, off in kinds:
+            h = _wrap(d + off)
+            name = f"box_corner:{where}:{kind}"
+            out.append(
+                EdgeTarget(
+                    name, "box_corner", _edge_setup(name, verts, (*p, h)), kind, True
+                )
+            )
+    return out
+
+
+def _near_targets() -> list[EdgeTarget]:
+    out = []
+    for delta in (1e-9, 1e-7, 1e-5):
+        name = f"near_edge:top:{delta:g}"
+        s = _edge_setup(name, _BOX_VERTICES, (0.5, 2.0 - delta, 1.0))
+        out.append(EdgeTarget(name, "near_edge", s, "oblique", False))
+        name = f"near_corner:ne:{delta:g}"
+        s = _edge_setup(name, _BOX_VERTICES, (2.0 - delta, 2.0 - delta, 0.25 * math.pi))
+        out.append(EdgeTarget(name, "near_corner", s, "diagonal_out", False))
+    return out
+
+
+def _polygon_targets(seed: int, count: int) -> list[EdgeTarget]:
+    out = []
+    for p in range(count):
+        verts = random_polygon(seed, p)
+        v = np.array(verts)
+        nv = len(v)
+        n = _normals(v)
+        rng = np.random.default_rng(
+            np.random.SeedSequence([int(seed), _stable_id("edges-targets"), p])
+        )
+        for t, j in enumerate(rng.choice(nv, size=2, replace=False)):
+            kind = _VERTEX_HEADINGS[(2 * p + t) % len(_VERTEX_HEADINGS)]
+            h = _vertex_heading(kind, v, int(j), rng)
+            name = f"polygon_vertex:p{p}:t{t}"
+            s = _edge_setup(name, verts, (verts[j][0], verts[j][1], h))
+            out.append(EdgeTarget(name, "polygon_vertex", s, kind, True))
+        for t, i in enumerate(rng.choice(nv, size=2, replace=False), start=2):
+            lam = float(rng.uniform(0.1, 0.9))
+            a, b = v[i], v[(i + 1) % nv]
+            pos = (1.0 - lam) * a + lam * b  # a convex combination of two vertices
+            kind = _EDGE_HEADINGS[(2 * p + t) % len(_EDGE_HEADINGS)]
+            if kind in ("along+", "along-"):
+                h = _wrap(_angle(b - a) + (0.0 if kind == "along+" else math.pi))
+            else:
+                h = _edge_heading(kind, n[i], rng)
+            name = f"polygon_edge:p{p}:t{t}"
+            s = _edge_setup(name, verts, (pos[0], pos[1], h))
+            out.append(EdgeTarget(name, "polygon_edge", s, kind, True))
+    return out
+
+
+def edge_targets(
+    seed: int = 0,
+    polygons: int = EDGE_POLYGONS,
+    families: Sequence[str] | None = None,
+    names: Sequence[str] | None = None,
+) -> list[EdgeTarget]:
+    """The targets of the edges study (deterministic order).
+
+    * ``box_edge``: C = [-2, 2]^2, a point on each of the four edges (the top one is the issue's
+      (0.5, 2)), headings into the wall, along it both ways, inward and oblique (the issue's
+      heading 1.0 at the top edge): 20 targets;
+    * ``box_corner``: each corner, headings along the outward diagonal (the issue's (2, 2, pi/4)),
+      into each wall, along each wall, and along the inward diagonal: 24 targets;
+    * ``polygon_vertex`` / ``polygon_edge``: for each of ``polygons`` seeded random convex
+      polygons (:func:`random_polygon`, 3-8 vertices), two targets exactly at a vertex and two
+      exactly on an edge (a convex combination of two vertices), headings cycling through
+      outward / into a wall / along a wall / inward / random;
+    * ``near_edge`` / ``near_corner``: controls 1e-9, 1e-7 and 1e-5 m inside the top edge and the
+      north-east corner of the box.
+
+    ``families`` and ``names`` select a subset.
+    """
+    out = _box_targets() + _polygon_targets(seed, polygons) + _near_targets()
+    if families is not None:
+        unknown = [f for f in families if f not in EDGE_FAMILIES]
+        if unknown:
+            raise ValueError(f"unknown edge family {unknown}; known: {EDGE_FAMILIES}")
+        out = [t for t in out if t.family in families]
+    if names is not None:
+        out = [t for t in out if t.name in names]
+    return out
+
+
+def edge_start(
+    target: EdgeTarget, index: int, seed: int = 0
+) -> tuple[tuple[float, float, float], str]:
+    """Start ``index`` of a target: ``(x0, kind)``, kind one of :data:`START_KINDS`.
+
+    Kinds cycle (edge, vertex, interior) with an offset by the target's name. Edge starts lie on
+    a random edge (a convex combination of its two vertices), vertex starts cycle through the
+    vertices (the target's own included), interior starts are uniform in the interior of C.
+    Boundary starts face into the wall, along it or a random direction; interior starts a random
+    direction. Headings lie in [x3* - pi, x3* + pi]. Start ``i`` depends only on ``(seed,
+    target.name, i)``.
+    """
+    s = target.setup
+    v = np.array(s.vertices)
+    nv = len(v)
+    off = _stable_id(target.name)
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), off, int(index)]))
+    kind = START_KINDS[(index + off) % len(START_KINDS)]
+    n = _normals(v)
+    if kind == "edge":
+        i = int(rng.integers(nv))
+        lam = float(rng.uniform(0.02, 0.98))
+        p = (1.0 - lam) * v[i] + lam * v[(i + 1) % nv]
+        hk = ("random", "into", "along+", "along-")[int(rng.integers(4))]
+        h = _edge_heading(hk, n[i], rng)
+    elif kind == "vertex":
+        j = (index // len(START_KINDS) + off) % nv
+        p = v[j]
+        hk = ("random", "bisector_out", "along_next", "along_prev")[
+            int(rng.integers(4))
+        ]
+        h = _vertex_heading(hk, v, j, rng)
+    else:
+        geom = _Geometry(s)
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        while True:
+            p = rng.uniform(lo, hi)
+            if geom.outside(p) < 0.0:
+                break
+        h = float(rng.uniform(-math.pi, math.pi))
+    c = s.target[2]
+    return (float(p[0]), float(p[1]), c + _wrap(h - c)), kind
+
+
+def edge_mode(case: EdgeCase, index: int) -> str:
+    """Disturbance mode of a case at start ``index``: ``none``, ``outward`` or ``random``.
+
+    Outward and random alternate with the start index and the level, so every start sees both
+    and every level gets both over two starts.
+    """
+    if not case.level:
+        return "none"
+    k = EDGE_LEVELS.index(case.level) if case.level in EDGE_LEVELS else 0
+    return ("outward", "random")[(index + k) % 2]
+
+
+def disturbance(
+    geom: _Geometry,
+    x: np.ndarray,
+    level: float,
+    mode: str,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """The additive offset of a measured state (Euclidean norm ``level``), shape (3,).
+
+    ``outward``: along the outward normal of the edge of C with the largest constraint value at
+    the true position (through the wall near a boundary target); ``random``: uniform direction
+    in R^3 (metres and radians); ``none``: zero.
+    """
+    if mode == "none" or not level:
+        return np.zeros(3)
+    if mode == "outward":
+        i = int(np.argmax(geom.normals @ x[:2] - geom.offsets))
+        return np.array([level * geom.normals[i, 0], level * geom.normals[i, 1], 0.0])
+    d = rng.normal(size=3)
+    return level * d / np.linalg.norm(d)
+
+
+@dataclass(frozen=True)
+class EdgeItem:
+    """A few starts of one (target, horizon), each run with every case: a pure function."""
+
+    target: EdgeTarget
+    horizon: int
+    indices: tuple[int, ...]
+    starts: tuple[tuple[float, float, float], ...]
+    start_kinds: tuple[str, ...]
+    cases: tuple[EdgeCase, ...]
+    steps: int
+    seed: int
+
+    @property
+    def runs(self) -> int:
+        """Number of closed loops."""
+        return len(self.indices) * len(self.cases)
+
+
+_STATE_TOLERANCE_SUPPORTED: list[bool] = []
+
+
+def _new_controller(setup: Setup, horizon: int) -> Any:
+    """``setup.controller(horizon, state_tolerance=STATE_TOLERANCE)`` if the core has it."""
+    if not _STATE_TOLERANCE_SUPPORTED or _STATE_TOLERANCE_SUPPORTED[0]:
+        try:
+            c = setup.controller(horizon, state_tolerance=STATE_TOLERANCE)
+        except TypeError as exc:
+            if "state_tolerance" not in str(exc):
+                raise
+            _STATE_TOLERANCE_SUPPORTED[:] = [False]
+        else:
+            _STATE_TOLERANCE_SUPPORTED[:] = [True]
+            return c
+    return setup.controller(horizon)
+
+
+def _beta_min(setup: Setup) -> float:
+    import tmpc
+
+    k = tmpc.constants(
+        setup.robot(),
+        setup.workspace(),
+        np.array(setup.target),
+        np.array(setup.Q),
+        np.array(setup.R),
+    )
+    return float(k["beta_min"])
+
+
+def _edge_controller(setup: Setup, horizon: int, theorem_beta: bool) -> Any:
+    from collections import OrderedDict
+
+    cache = getattr(_local, "edge_ctrls", None)
+    if cache is None:
+        cache = OrderedDict()
+        _local.edge_ctrls = cache
+    key = (setup, horizon, theorem_beta)
+    if key in cache:
+        cache.move_to_end(key)
+        return cache[key]
+    s = replace(setup, beta=1.01 * _beta_min(setup)) if theorem_beta else setup
+    ctrl = _new_controller(s, horizon)
+    cache[key] = ctrl
+    while len(cache) > EDGE_CACHE:
+        cache.popitem(last=False)
+    return ctrl
+
+
+def _distance(geom: _Geometry, p: np.ndarray) -> np.ndarray:
+    """Euclidean distance of points ``p`` (K, 2) to C (0 inside)."""
+    p = np.asarray(p, dtype=float).reshape(-1, 2)
+    a = geom.vertices
+    e = np.roll(a, -1, axis=0) - a
+    t = np.einsum("kij,ij->ki", p[:, None, :] - a[None], e) / np.einsum(
+        "ij,ij->i", e, e
+    )
+    q = a[None] + np.clip(t, 0.0, 1.0)[..., None] * e[None]
+    d = np.linalg.norm(p[:, None, :] - q, axis=-1).min(axis=1)
+    return np.where(geom.outside(p) > 0.0, d, 0.0)
+
+
+def edge_loop(
+    ctrl: Any,
+    target: EdgeTarget,
+    x0: Sequence[float],
+    steps: int,
+    case: EdgeCase = EDGE_CASES[0],
+    rng: np.random.Generator | None = None,
+    index: int = 0,
+    start_kind: str = "",
+) -> dict[str, Any]:
+    """Run one closed loop of the edges study with ``ctrl.step`` and measure it.
+
+    The robot follows the exact model from the true state; the controller is given the true
+    state plus :func:`disturbance` (none for undisturbed cases). A measurement outside C by at
+    most :data:`STATE_TOLERANCE` (plus :data:`RAW_MARGIN`) is passed as it is; further out it
+    is projected onto C first (the estimator, as in :func:`closed_loop`). Every exception of
+    ``step`` is counted and its message recorded; the run is ``stuck`` unless every exception
+    was ``borderline`` (raised for a measurement outside C by the tolerance, to within
+    :data:`RAW_MARGIN`). The loop then
+    goes on from the measurement projected onto C if that is a different point (a second
+    exception ends the loop).
+
+    Checks, all with numpy (independent of the core), at 65 points of every sampling period:
+
+    * ``outside``: the path the robot actually drives, ``xi(t, x_k, u_k)``, may leave C by at
+      most 1e-9 m (undisturbed), or by at most ``1e-9 + dist(x_k, C) + |p_k - m_k| +
+      sqrt(2) proj_k + |u1| dt |h_k - m3_k|`` (disturbed: the controller's plan starts in C
+      from a point that far from the true state; ``p, h`` true position and heading, ``m``
+      the raw measurement, ``proj_k`` the core's ``StepInfo.projection`` if it has one);
+      ``outside_excess`` is the largest excess over that bound;
+    * ``plan``: the first arc of the applied plan from the state the controller was given may
+      leave C by at most ``1e-9 + dist(state, C)``;
+    * inputs in U and D (to 1e-9 in m/s for U, in rad/s for D, as the core's ``SET_TOL``);
+      (25) at undisturbed loops.
+    """
+    import tmpc
+    from tmpc.paper import settle_step
+
+    setup = target.setup
+    geom = _Geometry(setup)
+    dt = float(ctrl.dt)
+    ctrl.reset()
+    mode = edge_mode(case, index)
+    if mode == "random" and rng is None:
+        raise ValueError("a random disturbance needs rng")
+    rng = rng if rng is not None else np.random.default_rng(0)
+    x = np.array(x0, dtype=float)
+    states = [x.copy()]
+    true_x: list[np.ndarray] = []
+    raw: list[np.ndarray] = []
+    given: list[np.ndarray] = []
+    cmds: list[np.ndarray] = []
+    projs: list[float] = []
+    values: list[float] = []
+    stage: list[float] = []
+    paths: dict[str, int] = {}
+    times: list[float] = []
+    errors: list[str] = []
+    exceptions = 0
+    borderline = 0
+    nonfinite = 0
+    clipped = 0
+    max_clip = 0.0
+    raw_out = 0.0
+    broke = False
+    for k in range(steps + 1):
+        m = x + disturbance(geom, x, case.level, mode, rng)
+        out = float(geom.outside(m[:2]))
+        if out > STATE_TOLERANCE + RAW_MARGIN:  # the estimator projects (docstring)
+            q = geom.project(m[:2])
+            max_clip = max(max_clip, float(np.linalg.norm(q - m[:2])))
+            meas = np.array([q[0], q[1], m[2]])
+            clipped += 1
+        else:
+            meas = m.copy()
+            raw_out = max(raw_out, out)
+        u = None
+        for attempt in range(2):
+            try:
+                u = np.asarray(ctrl.step(meas), dtype=float)
+                break
+            except Exception as exc:  # noqa: BLE001 - every exception is a finding
+                exceptions += 1
+                if attempt == 0 and abs(out - STATE_TOLERANCE) <= RAW_MARGIN:
+                    borderline += 1
+                if len(errors) < 5:
+                    errors.append(
+                        f"k={k}, x={meas.tolist()}: {type(exc).__name__}: {exc}"
+                    )
+                q = geom.project(meas[:2])
+                if attempt or np.array_equal(q, meas[:2]):
+                    break
+                meas = np.array([q[0], q[1], meas[2]])
+        if u is None:
+            broke = True
+            break
+        info = ctrl.last_step
+        values.append(float(info.value))
+        if not np.all(np.isfinite(u)):
+            nonfinite += 1
+            broke = True
+            break
+        if k == steps:
+            break
+        times.append(float(info.solve_time))
+        _count(paths, info.path)
+        xc = np.array([meas[0], meas[1], meas[2] - info.heading_shift])
+        stage.append(float(ctrl.stage_cost(xc, u)))
+        true_x.append(x.copy())
+        raw.append(m)
+        given.append(meas)
+        cmds.append(u)
+        projs.append(float(getattr(info, "projection", 0.0) or 0.0))
+        x = np.asarray(tmpc.discretize(x, u, dt), dtype=float)
+        states.append(x.copy())
+    xs = np.array(true_x).reshape(-1, 3)
+    us = np.array(cmds).reshape(-1, 2)
+    ms = np.array(raw).reshape(-1, 3)
+    gs = np.array(given).reshape(-1, 3)
+    pj = np.array(projs, dtype=float)
+    if len(us):
+        drive = geom.outside(geom.arcs(xs, us)[..., :2]).max(axis=1)
+        if case.level:
+            allowed = (
+                VIOLATION_TOL
+                + _distance(geom, xs[:, :2])
+                + np.linalg.norm(xs[:, :2] - ms[:, :2], axis=1)
+                + math.sqrt(2.0) * pj
+                + np.abs(us[:, 0]) * dt * np.abs(xs[:, 2] - ms[:, 2])
+            )
+        else:
+            allowed = np.full(len(us), VIOLATION_TOL)
+        excess = drive - allowed
+        plan = (
+            geom.outside(geom.arcs(gs, us)[..., :2]).max(axis=1)
+            - _distance(geom, gs[:, :2])
+            - VIOLATION_TOL
+        )
+    else:
+        drive = excess = plan = np.zeros(0)
+    err = geom.error(np.array(states))
+    complete = not broke and len(values) == steps + 1
+    u_load, d_load = geom.loads(us)
+    inadmissible = 0
+    if len(us):  # SET_TOL in the constraints' units: m/s for U (4), rad/s for D (11)
+        uv = 2.0 * np.abs(us[:, 0]) + geom.b * np.abs(us[:, 1]) - geom.u_limit
+        dv = np.abs(us[:, 1]) - geom.turn_limit
+        inadmissible = int(np.sum((uv > VIOLATION_TOL) | (dv > VIOLATION_TOL)))
+    k_ = ctrl.constants()
+    rec: dict[str, Any] = {
+        "family": target.family,
+        "target": target.name,
+        "on_boundary": target.on_boundary,
+        "horizon": int(ctrl.horizon),
+        "case": case.name,
+        "level": float(case.level),
+        "mode": mode,
+        "beta": float(ctrl.beta),
+        "beta_min": float(k_["beta_min"]),
+        "beta_ok": bool(ctrl.beta >= k_["beta_min"]),
+        "index": int(index),
+        "start_kind": start_kind,
+        "x0": [float(v) for v in x0],
+        "exceptions": exceptions,
+        "borderline_exceptions": borderline,
+        "stuck": exceptions > borderline,
+        "errors": errors,
+        "completed": complete,
+        "converged": bool(complete and err[-1] <= CONVERGENCE_TOL),
+        "steps": settle_step(err, CONVERGENCE_TOL) if complete else None,
+        "final_error": float(err[-1]),
+        "neighbourhood": float(err[-min(TAIL_STEPS, len(err)) :].max()),
+        "max_outside": float(max(0.0, drive.max())) if len(drive) else 0.0,
+        "outside_excess": float(excess.max()) if len(excess) else None,
+        "outside_steps": int(np.sum(excess > 0.0)),
+        "plan_excess": float(plan.max()) if len(plan) else None,
+        "plan_outside_steps": int(np.sum(plan > 0.0)),
+        "max_input_load": u_load,
+        "max_turn_load": d_load,
+        "inadmissible_steps": inadmissible,
+        "nonfinite_inputs": nonfinite,
+        "fallbacks": paths.get("fallback", 0),
+        "paths": paths,
+        "clipped_steps": clipped,
+        "max_clip": max_clip,
+        "raw_outside_max": raw_out,
+        "core_projections": int(np.sum(pj > 0.0)),
+        "max_core_projection": float(pj.max()) if len(pj) else 0.0,
+        "times": times,
+    }
+    if not case.level and len(values) >= 2:
+        v = np.array(values)
+        n = min(len(stage), len(v) - 1)
+        margin = v[:n] - np.array(stage[:n]) - v[1 : n + 1]
+        scale = np.maximum(1.0, v[:n])
+        rec["decrease_failures"] = int(np.sum(~(margin >= -DECREASE_REL_TOL * scale)))
+        rec["min_rel_margin"] = float((margin / scale).min()) if n else None
+    else:
+        rec["decrease_failures"] = None
+        rec["min_rel_margin"] = None
+    rec["value0"] = float(values[0]) if values else None
+    return rec
+
+
+def run_edge_item(item: EdgeItem) -> list[dict[str, Any]]:
+    """Run the closed loops of an edges work item (in any process or thread).
+
+    The disturbances are drawn from a generator seeded by (seed, target, N, case, start), so a
+    run does not depend on the item it is in.
+    """
+    out = []
+    t = item.target
+    for i, x0, kind in zip(item.indices, item.starts, item.start_kinds):
+        for case in item.cases:
+            ctrl = _edge_controller(t.setup, item.horizon, case.theorem_beta)
+            rng = np.random.default_rng(
+                np.random.SeedSequence(
+                    [
+                        item.seed,
+                        _stable_id(t.name),
+                        item.horizon,
+                        _stable_id(case.name),
+                        i,
+                    ]
+                )
+            )
+            out.append(edge_loop(ctrl, t, x0, item.steps, case, rng, i, kind))
+    return out
+
+
+def edge_items(
+    targets: Sequence[EdgeTarget],
+    horizons: Sequence[int],
+    starts: int,
+    seed: int,
+    steps: int,
+    cases: Sequence[EdgeCase] = EDGE_CASES,
+    chunk: int = EDGE_CHUNK,
+) -> list[EdgeItem]:
+    """All work items of an edges study (deterministic order)."""
+    items = []
+    for t in targets:
+        x0s = [edge_start(t, i, seed) for i in range(starts)]
+        for n in horizons:
+            for a in range(0, starts, chunk):
+                idx = tuple(range(a, min(a + chunk, starts)))
+                items.append(
+                    EdgeItem(
+                        t,
+                        int(n),
+                        idx,
+                        tuple(x0s[i][0] for i in idx),
+                        tuple(x0s[i][1] for i in idx),
+                        tuple(cases),
+                        int(steps),
+                        int(seed),
+                    )
+                )
+    return items
+
+
+def _max_or_none(vals: Sequence[Any]) -> float | None:
+    v = [x for x in vals if x is not None]
+    return max(v) if v else None
+
+
+def _edge_counts(rs: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Counts of a group of edges records (see :func:`summarize_edges`)."""
+    und = [r for r in rs if not r["level"]]
+    dec: dict[str, Any] = {}
+    for key, sel in (("beta_below", False), ("beta_at_or_above", True)):
+        g = [
+            r for r in und if r["beta_ok"] == sel and r["decrease_failures"] is not None
+        ]
+        m = [r["min_rel_margin"] for r in g if r["min_rel_margin"] is not None]
+        dec[key] = {
+            "runs": len(g),
+            "failure_runs": sum(1 for r in g if r["decrease_failures"]),
+            "failures": sum(r["decrease_failures"] for r in g),
+            "min_rel_margin": min(m) if m else None,
+        }
+    return {
+        "runs": len(rs),
+        "boundary_runs": sum(1 for r in rs if r["on_boundary"]),
+        "stuck_runs": sum(1 for r in rs if r["stuck"]),
+        "exceptions": sum(r["exceptions"] for r in rs),
+        "borderline_exceptions": sum(r["borderline_exceptions"] for r in rs),
+        "incomplete_runs": sum(1 for r in rs if not r["completed"]),
+        "outside_runs": sum(1 for r in rs if r["outside_steps"] > 0),
+        "outside_steps": sum(r["outside_steps"] for r in rs),
+        "max_outside_excess": _max_or_none([r["outside_excess"] for r in rs]),
+        "max_outside": max((r["max_outside"] for r in rs), default=0.0),
+        "plan_outside_runs": sum(1 for r in rs if r["plan_outside_steps"] > 0),
+        "max_plan_excess": _max_or_none([r["plan_excess"] for r in rs]),
+        "inadmissible_runs": sum(
+            1 for r in rs if r["inadmissible_steps"] or r["nonfinite_inputs"]
+        ),
+        "max_input_load": max((r["max_input_load"] for r in rs), default=0.0),
+        "max_turn_load": max((r["max_turn_load"] for r in rs), default=0.0),
+        "decrease": dec,
+        "undisturbed_runs": len(und),
+        "converged": sum(1 for r in und if r["converged"]),
+        "converged_fraction": (
+            sum(1 for r in und if r["converged"]) / len(und) if und else None
+        ),
+        "disturbed_converged": sum(1 for r in rs if r["level"] and r["converged"]),
+        "neighbourhood_max": _max_or_none(
+            [r["neighbourhood"] for r in rs if r["level"]]
+        ),
+        "fallbacks": sum(r["fallbacks"] for r in rs),
+        "clipped_steps": sum(r["clipped_steps"] for r in rs),
+        "core_projections": sum(r["core_projections"] for r in rs),
+        "raw_outside_max": max((r["raw_outside_max"] for r in rs), default=0.0),
+    }
+
+
+def _message_kind(msg: str) -> str:
+    import re
+
+    m = msg.split(": ", 1)[-1] if msg.startswith("k=") else msg
+    m = m.split("x=", 1)[-1] if m.startswith("[") else m
+    return re.sub(r"-?\d+(\.\d+)?(e[-+]?\d+)?", "#", m)
+
+
+def summarize_edges(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Aggregate edges records; order-independent.
+
+    Returns ``totals`` (:func:`_edge_counts` of everything), ``by_family`` (per family),
+    ``by_case`` (per family and case, over N), ``by_horizon`` (per family and N), ``by_level``
+    (per disturbance level), ``messages`` (exception messages with numbers replaced by ``#``,
+    with counts, most frequent first) and ``failing`` (up to 50 failing runs, sorted).
+    Each count dict has ``runs``, ``boundary_runs``, ``stuck_runs`` (runs where ``step`` raised),
+    ``exceptions``, ``incomplete_runs``, ``outside_runs`` / ``outside_steps`` /
+    ``max_outside_excess`` (the path driven left C beyond its bound), ``plan_outside_runs``,
+    ``inadmissible_runs`` (an input outside U∩D or not finite), ``decrease`` ((25) at
+    undisturbed loops, ``beta_below`` and ``beta_at_or_above`` q/r: runs, failure runs, failing
+    steps, smallest relative margin), ``converged`` and ``converged_fraction``, ...
+    """
+    rs = sorted(
+        records,
+        key=lambda r: (r["target"], r["horizon"], r["case"], r["index"]),
+    )
+
+    def group(key: Callable[[Mapping[str, Any]], tuple]) -> list[dict[str, Any]]:
+        g: dict[tuple, list[Mapping[str, Any]]] = {}
+        for r in rs:
+            g.setdefault(key(r), []).append(r)
+        return [{"key": list(k), **_edge_counts(v)} for k, v in g.items()]
+
+    fam = {f: i for i, f in enumerate(EDGE_FAMILIES)}
+    cases = {c.name: i for i, c in enumerate(EDGE_CASES)}
+    by_case = group(lambda r: (r["family"], r["case"]))
+    by_case.sort(key=lambda r: (fam.get(r["key"][0], 99), cases.get(r["key"][1], 99)))
+    by_n = group(lambda r: (r["family"], r["horizon"]))
+    by_n.sort(key=lambda r: (fam.get(r["key"][0], 99), r["key"][1]))
+    by_family = group(lambda r: (r["family"],))
+    by_family.sort(key=lambda r: fam.get(r["key"][0], 99))
+    by_level = group(lambda r: (r["level"], r["mode"]))
+    by_level.sort(key=lambda r: (r["key"][0], r["key"][1]))
+    kinds: dict[str, int] = {}
+    for r in rs:
+        for e in r["errors"]:
+            _count(kinds, _message_kind(e))
+    failing = []
+    for r in rs:
+        what = []
+        if r["stuck"]:
+            what.append(f"raised {r['exceptions']}x")
+        if r["outside_steps"]:
+            what.append(f"outside by {r['outside_excess']:.2e} over bound")
+        if r["plan_outside_steps"]:
+            what.append(f"plan outside by {r['plan_excess']:.2e}")
+        if r["inadmissible_steps"] or r["nonfinite_inputs"]:
+            what.append("inadmissible input")
+        if r["decrease_failures"] and r["beta_ok"]:
+            what.append(f"(25) failed {r['decrease_failures']}x with beta >= q/r")
+        if what:
+            failing.append(
+                {
+                    "target": r["target"],
+                    "horizon": r["horizon"],
+                    "case": r["case"],
+                    "mode": r["mode"],
+                    "index": r["index"],
+                    "start_kind": r["start_kind"],
+                    "x0": r["x0"],
+                    "what": "; ".join(what),
+                    "message": r["errors"][0] if r["errors"] else "",
+                }
+            )
+    return {
+        "totals": _edge_counts(rs),
+        "by_family": by_family,
+        "by_case": by_case,
+        "by_horizon": by_n,
+        "by_level": by_level,
+        "messages": sorted(kinds.items(), key=lambda kv: (-kv[1], kv[0])),
+        "failing_runs": len(failing),
+        "failing": failing[:50],
+    }
+
+
+def edges_ok(report: Mapping[str, Any]) -> bool:
+    """No run stuck, none outside C beyond its bound (path driven and plan), no inadmissible
+    input, and no (25) failure with beta >= q/r."""
+    t = report["summary"]["totals"]
+    return (
+        t["stuck_runs"] == 0
+        and t["outside_runs"] == 0
+        and t["plan_outside_runs"] == 0
+        and t["inadmissible_runs"] == 0
+        and t["decrease"]["beta_at_or_above"]["failure_runs"] == 0
+    )
+
+
+def run_edges(
+    horizons: Sequence[int] = (1, 3, 5),
+    starts: int = EDGE_STARTS,
+    seed: int = 0,
+    steps: int = 80,
+    workers: int | None = None,
+    client: Any = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    polygons: int = EDGE_POLYGONS,
+    families: Sequence[str] | None = None,
+    targets: Sequence[str] | None = None,
+    cases: Sequence[EdgeCase] = EDGE_CASES,
+    chunk: int = EDGE_CHUNK,
+) -> dict[str, Any]:
+    """Run the edges study (issue 10): targets on the boundary of C, closed loops from starts on
+    the boundary and inside, with and without measurement disturbances.
+
+    Closed loops: ``len(targets) * len(horizons) * starts * len(cases)`` (default: 90 targets,
+    3 horizons, 5 starts, 8 cases: 10,800 loops, 10,080 of them with the target on an edge or
+    at a vertex). Parameters as :func:`run_campaign`, plus ``polygons`` (random polygons),
+    ``families`` and ``targets`` (names) to select targets (:func:`edge_targets`) and ``cases``.
+
+    Returns
+    -------
+    dict
+        ``config``, ``engine``, ``workers``, ``targets`` (descriptions and beta_min), ``summary``
+        (:func:`summarize_edges`), ``step_time_us``, ``runs`` (records without step times),
+        ``elapsed_s``, ``state_tolerance_supported`` (whether the core took
+        ``state_tolerance``).
+    """
+    horizons = [int(n) for n in horizons]
+    if not horizons or any(n < 1 for n in horizons):
+        raise ValueError(f"horizons must be >= 1, got {horizons}")
+    if starts < 1 or steps < 1 or polygons < 0:
+        raise ValueError(
+            f"need starts >= 1, steps >= 1, polygons >= 0; got {starts}, {steps}, {polygons}"
+        )
+    tl = edge_targets(seed, polygons, families, targets)
+    if not tl:
+        raise ValueError("no edge target selected")
+    t0 = time.perf_counter()
+    items = edge_items(tl, horizons, starts, seed, steps, cases, chunk)
+    cl, owned = _client(client, scheduler)
+    try:
+        records = _execute(items, workers, cl, progress, "edges", run_edge_item)
+    finally:
+        if owned:
+            cl.close()
+    order = {t.name: i for i, t in enumerate(tl)}
+    cnames = [c.name for c in cases]
+    records.sort(
+        key=lambda r: (
+            order[r["target"]],
+            r["horizon"],
+            r["index"],
+            cnames.index(r["case"]),
+        )
+    )
+    cold = np.array([r["times"][0] for r in records if r["times"]], dtype=float)
+    warm = np.concatenate(
+        [np.asarray(r["times"][1:], dtype=float) for r in records if r["times"]]
+        or [np.zeros(0)]
+    )
+    _new_controller(tl[0].setup, 1)  # probes whether the core takes state_tolerance
+    supported = bool(_STATE_TOLERANCE_SUPPORTED and _STATE_TOLERANCE_SUPPORTED[0])
+    infos = []
+    for t in tl:
+        d = t.as_dict()
+        d["beta_min"] = _beta_min(t.setup)
+        d["beta"] = t.setup.beta
+        infos.append(d)
+    return {
+        "config": {
+            "horizons": horizons,
+            "starts": int(starts),
+            "seed": int(seed),
+            "steps": int(steps),
+            "polygons": int(polygons),
+            "families": sorted({t.family for t in tl}, key=EDGE_FAMILIES.index),
+            "targets": len(tl),
+            "cases": [asdict(c) for c in cases],
+            "levels": list(EDGE_LEVELS),
+            "state_tolerance": STATE_TOLERANCE,
+            "violation_tol": VIOLATION_TOL,
+            "convergence_tol": CONVERGENCE_TOL,
+            "decrease_rel_tol": DECREASE_REL_TOL,
+            "dense_samples_per_step": DENSE_SAMPLES + 1,
+            "chunk": int(chunk),
+        },
+        "engine": "dask" if cl is not None else "local",
+        "workers": None if cl is not None else (workers or os.cpu_count()),
+        "state_tolerance_supported": supported,
+        "targets": infos,
+        "summary": summarize_edges(records),
+        "step_time_us": {
+            "cold": {"p50": _pct(cold, 50), "max": _pct(cold, 100)},
+            "warm": {
+                "p50": _pct(warm, 50),
+                "p99": _pct(warm, 99),
+                "max": _pct(warm, 100),
+            },
+        },
+        "runs": [{k: v for k, v in r.items() if k != "times"} for r in records],
+        "elapsed_s": time.perf_counter() - t0,
+    }
+
+
 # --- report --------------------------------------------------------------------------------
 
 
@@ -1515,6 +2614,224 @@ def write_report(
     return paths
 
 
+EDGES_POLICY = (
+    "**Definitions.** *stuck*: `Controller.step` raised for a measured state the controller "
+    "must accept (every exception counts; the loop then goes on from the measurement projected "
+    "onto C). *outside*: the path the robot drives (65 points per step, numpy) leaves C by more "
+    "than 1e-9 m (undisturbed), or by more than 1e-9 + dist(x_k, C) + |p_k - m_k| + "
+    "sqrt(2) proj_k + |u1| dt |h_k - m3_k| (disturbed: the plan starts in C at a point no "
+    "farther from the true state than the measurement m_k, moved by the controller's "
+    "projection proj_k). *plan outside*: the applied first arc from the state given to the "
+    "controller leaves C by more than 1e-9 + its distance to C. *inadmissible*: an input "
+    "outside U or D by more than 1e-9 (m/s for U, rad/s for D) or not finite. (25) is "
+    "checked at undisturbed loops "
+    "(margin < -1e-9 max(1, V_N)). Measurements outside C by at most the state tolerance "
+    "(1e-6, + 1e-12 for rounding) are given to the controller as they are; further out the "
+    "campaign projects them onto C first (`clipped`). An exception for a measurement at the "
+    "tolerance (to 1e-12) is *borderline*: counted, but not as stuck."
+)
+
+
+def _edge_row(label: Sequence[Any], c: Mapping[str, Any]) -> list[Any]:
+    d = c["decrease"]
+    lo, hi = d["beta_below"], d["beta_at_or_above"]
+    conv = c["converged_fraction"]
+    return [
+        *label,
+        c["runs"],
+        c["stuck_runs"],
+        c["exceptions"],
+        c["outside_runs"],
+        _fmt(c["max_outside_excess"]),
+        c["plan_outside_runs"],
+        c["inadmissible_runs"],
+        f"{lo['failure_runs']}/{lo['runs']}" if lo["runs"] else "-",
+        f"{hi['failure_runs']}/{hi['runs']}" if hi["runs"] else "-",
+        "-" if conv is None else f"{100 * conv:.1f}%",
+        _fmt(c["neighbourhood_max"]),
+        c["clipped_steps"],
+        c["core_projections"],
+    ]
+
+
+_EDGE_HEAD = [
+    "runs",
+    "stuck runs",
+    "exceptions",
+    "outside runs",
+    "max excess",
+    "plan outside",
+    "inadmissible",
+    "(25) fail runs beta<q/r",
+    "(25) fail runs beta>=q/r",
+    "converged (undisturbed)",
+    "nbhd max (disturbed)",
+    "clipped",
+    "core proj.",
+]
+
+
+def _md_table(head: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return out
+
+
+def edges_headline(report: Mapping[str, Any]) -> list[str]:
+    """The short summary of an edges study (also printed on the terminal)."""
+    t = report["summary"]["totals"]
+    d = t["decrease"]
+    lo, hi = d["beta_below"], d["beta_at_or_above"]
+    conv = t["converged_fraction"] or 0.0
+    return [
+        (
+            f"- closed loops: {t['runs']} ({t['boundary_runs']} with the target on an edge or at "
+            f"a vertex), {report['config']['targets']} targets, horizons "
+            f"{', '.join(map(str, report['config']['horizons']))}, "
+            f"{report['elapsed_s']:.0f} s on {report['workers'] or report['engine']} workers"
+        ),
+        (
+            f"- stuck (step raised): {t['stuck_runs']} runs, {t['exceptions']} exceptions "
+            f"({t['borderline_exceptions']} borderline, at the state tolerance)"
+        ),
+        (
+            f"- outside C beyond the bound (path driven): {t['outside_runs']} runs, "
+            f"{t['outside_steps']} steps, largest excess {_fmt(t['max_outside_excess'])} m; "
+            f"plan outside: {t['plan_outside_runs']} runs"
+        ),
+        (
+            f"- inadmissible inputs: {t['inadmissible_runs']} runs (largest U load "
+            f"{t['max_input_load']:.9f}, D load {t['max_turn_load']:.9f})"
+        ),
+        (
+            f"- (25) at undisturbed loops: beta < q/r {lo['failure_runs']} of {lo['runs']} runs "
+            f"({lo['failures']} steps, min rel margin {_fmt(lo['min_rel_margin'])}); "
+            f"beta >= q/r {hi['failure_runs']} of {hi['runs']} runs ({hi['failures']} steps, "
+            f"min rel margin {_fmt(hi['min_rel_margin'])})"
+        ),
+        (
+            f"- undisturbed loops converged (||x_K - x*|| <= "
+            f"{report['config']['convergence_tol']:g}): {t['converged']} of "
+            f"{t['undisturbed_runs']} ({100 * conv:.1f}%); disturbed loops: largest ||x - x*|| "
+            f"over the last {TAIL_STEPS} steps {_fmt(t['neighbourhood_max'])}; incomplete loops "
+            f"{t['incomplete_runs']}"
+        ),
+        (
+            f"- verdict: {'PASS' if edges_ok(report) else 'FAIL'} (no stuck run, nothing "
+            "outside C beyond its bound, no inadmissible input, no (25) failure with beta >= q/r)"
+        ),
+    ]
+
+
+def format_edges_markdown(report: Mapping[str, Any]) -> str:
+    """The edges study report as Markdown."""
+    c = report["config"]
+    s = report["summary"]
+    lines = [
+        "# tmpc edges study (issue 10)",
+        "",
+        (
+            f"{c['targets']} targets on the boundary of C ({', '.join(c['families'])}; "
+            f"{c['polygons']} random polygons, seed {c['seed']}), {c['starts']} starts per "
+            f"target and horizon (on an edge, at a vertex, inside), horizons "
+            f"{', '.join(map(str, c['horizons']))}, {c['steps']} steps; per start: the "
+            "undisturbed loop with beta = 10 (< q/r) and with beta = 1.01 q/r, and one loop "
+            "per disturbance level "
+            f"{', '.join(f'{v:g}' for v in c['levels'])} (outward through the nearest wall or "
+            "random, alternating). Core accepts `state_tolerance`: "
+            f"{report.get('state_tolerance_supported')}."
+        ),
+        "",
+        "## Summary",
+        "",
+        *edges_headline(report),
+        "",
+        EDGES_POLICY,
+        "",
+        "## By family",
+        "",
+        *_md_table(
+            ["family", *_EDGE_HEAD], [_edge_row(r["key"], r) for r in s["by_family"]]
+        ),
+        "",
+        "## By family and case (all horizons)",
+        "",
+        *_md_table(
+            ["family", "case", *_EDGE_HEAD],
+            [_edge_row(r["key"], r) for r in s["by_case"]],
+        ),
+        "",
+        "## By family and horizon",
+        "",
+        *_md_table(
+            ["family", "N", *_EDGE_HEAD],
+            [_edge_row(r["key"], r) for r in s["by_horizon"]],
+        ),
+        "",
+        "## By disturbance level",
+        "",
+        *_md_table(
+            ["level", "mode", *_EDGE_HEAD, "largest raw outside"],
+            [
+                [*_edge_row(r["key"], r), _fmt(r["raw_outside_max"])]
+                for r in s["by_level"]
+            ],
+        ),
+        "",
+        "## Exception messages (the first 5 of each run; numbers replaced by #)",
+        "",
+    ]
+    if s["messages"]:
+        lines += _md_table(
+            ["count", "message"],
+            [[n, m.replace("|", "\\|")] for m, n in s["messages"][:20]],
+        )
+    else:
+        lines.append("None.")
+    lines += ["", f"## Failing runs ({s['failing_runs']}; the first 50)", ""]
+    if s["failing"]:
+        lines += _md_table(
+            [
+                "target",
+                "N",
+                "case",
+                "mode",
+                "start",
+                "kind",
+                "x0",
+                "what",
+                "first message",
+            ],
+            [
+                [
+                    f["target"],
+                    f["horizon"],
+                    f["case"],
+                    f["mode"],
+                    f["index"],
+                    f["start_kind"],
+                    "(" + ", ".join(f"{v:.6g}" for v in f["x0"]) + ")",
+                    f["what"],
+                    f["message"][:160].replace("|", "\\|"),
+                ]
+                for f in s["failing"]
+            ],
+        )
+    else:
+        lines.append("None.")
+    return "\n".join(lines) + "\n"
+
+
+def write_edges_report(report: Mapping[str, Any], out: str | Path) -> dict[str, Path]:
+    """Write ``edges.json`` (the whole report, per-run records included) and ``edges.md``."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"json": out / "edges.json", "markdown": out / "edges.md"}
+    paths["json"].write_text(json.dumps(report, indent=1, allow_nan=True) + "\n")
+    paths["markdown"].write_text(format_edges_markdown(report))
+    return paths
+
+
 # --- command line --------------------------------------------------------------------------
 
 
@@ -1587,11 +2904,35 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="starts per setup of the fault cases (default 20; --quick: 2)",
     )
+    p.add_argument(
+        "--edges",
+        action="store_true",
+        help="run the edges study (issue 10) instead of the random campaign: targets on an "
+        "edge or at a vertex of C, starts on the boundary and inside, disturbances around "
+        "each tolerance, beta below and above q/r; writes DIR/edges.json and DIR/edges.md. "
+        f"--starts is then the starts per target and horizon (default {EDGE_STARTS}; "
+        "--quick: 1 start of 4 targets)",
+    )
+    p.add_argument(
+        "--polygons",
+        type=int,
+        default=None,
+        metavar="P",
+        help=f"with --edges: random convex polygons (default {EDGE_POLYGONS}; --quick: 1)",
+    )
+    p.add_argument(
+        "--families",
+        default=None,
+        help=f"with --edges: comma-separated target families (default all: "
+        f"{','.join(EDGE_FAMILIES)})",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument(
         "--check",
         action="store_true",
-        help="exit 1 unless every run converged with no violation and no (25) failure",
+        help="exit 1 unless every run converged with no violation and no (25) failure "
+        "(--edges: unless no run was stuck, nothing left C beyond its bound, every input was "
+        "admissible and (25) held wherever beta >= q/r)",
     )
     return p
 
@@ -1617,6 +2958,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             file=sys.stderr,
         )
         return 2
+    if ns.edges:
+        return _main_edges(ns)
     starts = ns.starts or (6 if ns.quick else 1000)
     fstarts = min(ns.fault_starts or (2 if ns.quick else 20), starts)
     common = {
@@ -1648,3 +2991,49 @@ def main(argv: Sequence[str] | None = None) -> int:
         for r in report["results"]
     )
     return 0 if ok or not ns.check else 1
+
+
+def _main_edges(ns: argparse.Namespace) -> int:
+    """``python -m tmpc campaign --edges ...``."""
+    if ns.faults:
+        print("campaign: --faults cannot be combined with --edges", file=sys.stderr)
+        return 2
+    families = None
+    if ns.families:
+        families = [f.strip() for f in ns.families.split(",") if f.strip()]
+        unknown = [f for f in families if f not in EDGE_FAMILIES]
+        if unknown or not families:
+            print(
+                f"campaign: unknown target family {unknown}; known: {', '.join(EDGE_FAMILIES)}",
+                file=sys.stderr,
+            )
+            return 2
+    polygons = (
+        ns.polygons if ns.polygons is not None else (1 if ns.quick else EDGE_POLYGONS)
+    )
+    if polygons < 0:
+        print(f"campaign: --polygons must be >= 0, got {polygons}", file=sys.stderr)
+        return 2
+    try:
+        report = run_edges(
+            horizons=ns.horizons,
+            starts=ns.starts or (1 if ns.quick else EDGE_STARTS),
+            seed=ns.seed,
+            steps=ns.steps,
+            workers=ns.workers,
+            scheduler=ns.scheduler,
+            progress=not ns.quiet,
+            polygons=polygons,
+            families=families,
+            targets=QUICK_EDGE_TARGETS if ns.quick else None,
+        )
+    except ValueError as exc:
+        print(f"campaign: {exc}", file=sys.stderr)
+        return 2
+    paths = write_edges_report(report, ns.out)
+    print("edges study (issue 10):")
+    print("\n".join(edges_headline(report)))
+    for m, n in report["summary"]["messages"][:5]:
+        print(f"  {n} x {m[:200]}")
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0 if edges_ok(report) or not ns.check else 1

@@ -468,7 +468,7 @@ fn issue_10_corner_target_theorem_beta() {
     );
 }
 
-/// A random convex polygon (the triangle `polygon_vertex:p0` of `tmpc.campaign.edge_targets`,
+/// A random convex polygon (the triangle `polygon_vertex:p0` of `tmpc_studies.campaign.edge_targets`,
 /// seed 0) with the target exactly at a vertex, heading along the outward bisector, N = 1;
 /// the start on an edge failed at step 35 (a state 1.1e-9 m outside C).
 #[test]

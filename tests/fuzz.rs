@@ -537,7 +537,7 @@ fn absurd_horizons_are_rejected() {
 }
 
 /// Regression (found by the campaign): a nominal closed loop left X. In the
-/// "pentagon" setup of `tmpc.campaign` (N = 5, start 756 of seed 0), step 1 applies an SQP
+/// "pentagon" setup of `tmpc_studies.campaign` (N = 5, start 756 of seed 0), step 1 applies an SQP
 /// sequence (status `numerical_failure`) whose rollout violates the constraints by 2.3e-8,
 /// below `accept_tolerance` (1e-7) but above `SET_TOL` (1e-9): the next state is 4.07e-9 m
 /// outside C, and step 2 rejects it (`OutsideSet { name: "x" }`).

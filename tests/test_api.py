@@ -5,6 +5,7 @@ functions (6)/(7), (8), (12), Lemma 2 and (21) against independent references.""
 from __future__ import annotations
 
 import doctest
+from pathlib import Path
 import math
 import subprocess
 import sys
@@ -81,27 +82,35 @@ def test_package_docstring_runs() -> None:
     assert res.failed == 0
 
 
-def test_all_names_resolve_and_submodules_are_lazy() -> None:
+def test_all_names_resolve_and_the_library_is_lean() -> None:
     expected = {
         "Robot", "Workspace", "Controller", "Solution", "StepInfo", "ClosedLoop",
         "simulate", "xi", "discretize", "aux_point", "stage_cost", "maneuvers",
-        "constants", "TmpcError", "SolverError", "paper", "plots", "cli",
+        "constants", "setup", "TmpcError", "SolverError",
     }  # fmt: skip
-    assert expected <= set(tmpc.__all__)
+    assert expected == set(tmpc.__all__) - {"__version__"}
     for name in tmpc.__all__:
         assert getattr(tmpc, name) is not None, name
-    from tmpc import cli, paper, plots
+    from tmpc_studies import cli, paper, plots
 
-    assert paper.__name__ == "tmpc.paper" and plots.__name__ == "tmpc.plots"
+    assert paper.__name__ == "tmpc_studies.paper" and plots.__name__ == "tmpc_studies.plots"
     assert callable(cli.main)
     with pytest.raises(AttributeError):
         _ = tmpc.no_such_name  # type: ignore[attr-defined]
-    # `import tmpc` alone does not import matplotlib (nor the submodules)
-    code = "import sys, tmpc; print('matplotlib' in sys.modules, 'tmpc.plots' in sys.modules)"
+    # `import tmpc` imports numpy and nothing else of the studies' dependencies; the studies'
+    # package imports its heavy dependencies only on use
+    code = (
+        "import sys, tmpc, tmpc_studies, tmpc_studies.cli, tmpc_studies.peers; "
+        "print('matplotlib' in sys.modules, 'casadi' in sys.modules, "
+        "'tmpc_studies.plots' in sys.modules)"
+    )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     )
-    assert out.stdout.split() == ["False", "False"]
+    assert out.stdout.split() == ["False", "False", "False"]
+    # the installed library holds no study module
+    pkg = Path(tmpc.__file__).parent
+    assert {p.name for p in pkg.glob("*.py")} == {"__init__.py", "__main__.py"}
 
 
 def test_exception_hierarchy() -> None:

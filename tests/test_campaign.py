@@ -1,4 +1,4 @@
-"""The randomized closed-loop campaign (tmpc.campaign): a quick campaign, local vs Dask, faults.
+"""The randomized closed-loop campaign (tmpc_studies.campaign): a quick campaign, local vs Dask, faults.
 
 The quick campaign runs the first starts of every setup for N = 1, 3, 5 on two local worker
 processes, and again on a real ``distributed.LocalCluster`` (two worker processes, TCP on
@@ -17,7 +17,8 @@ from typing import Any
 import numpy as np
 import pytest
 import tmpc
-from tmpc import campaign as C
+import tmpc_studies.cli
+from tmpc_studies import campaign as C
 
 QUICK: dict[str, Any] = {
     "setups": tuple(C.SETUPS),
@@ -253,7 +254,7 @@ def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         "starts.png",
     }
     assert "| paper | 1 | 2 | 100.0% |" in capsys.readouterr().out
-    assert tmpc.cli.main(["campaign", "--out", str(out), "--setups", "nope"]) == 2
+    assert tmpc_studies.cli.main(["campaign", "--out", str(out), "--setups", "nope"]) == 2
     assert C.main(["--out", str(out), "--starts", "0"]) == 2
     assert C.main([]) == 2  # --out is required
 

@@ -1,4 +1,4 @@
-"""Quick run of the issue 3 acceptance check ``python -m tmpc bench multistart``.
+"""Quick run of the issue 3 acceptance check ``python -m tmpc_studies bench multistart``.
 
 Needs tmpc's Rust extension and casadi (the bench extra; a missing install must fail, not
 skip). The full check (200 states per configuration) is run by hand; see
@@ -12,7 +12,7 @@ import math
 
 import casadi  # noqa: F401  (the bench extra)
 import numpy as np
-from tmpc import cli, multistart_check, peers
+from tmpc_studies import cli, multistart_check, peers
 
 SUMMARY_KEYS = {
     "cases",

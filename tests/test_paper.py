@@ -1,4 +1,4 @@
-"""Tests of the Section VI experiment (tmpc.paper), its figures (tmpc.plots) and the CLI.
+"""Tests of the Section VI experiment (tmpc_studies.paper), its figures (tmpc_studies.plots) and the CLI.
 
 Two layers:
 
@@ -6,7 +6,7 @@ Two layers:
   the table, the checks of (25) and of convergence, the constants of (21) in
   numpy, the CLI routing, and the whole ``paper.run`` pipeline on a stand-in for
   ``tmpc.simulate``;
-* tests against the real extension ``tmpc._core``: ``python -m tmpc paper`` in a
+* tests against the real extension ``tmpc._core``: ``python -m tmpc_studies paper`` in a
   subprocess, ``paper.controller``, and the controller's constants against the
   numpy ones.
 """
@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import pytest
 from matplotlib.image import imread
-from tmpc import cli, paper, plots
+from tmpc_studies import cli, paper, plots
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 ROW_KEYS = {
@@ -489,15 +489,15 @@ def test_cli_delegates_bench_peers_and_campaign(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     calls: list[tuple[str, list[str]]] = []
-    for name, rc in (("tmpc.bench_peers", None), ("tmpc.campaign", 3)):
+    for name, rc in (("tmpc_studies.bench_peers", None), ("tmpc_studies.campaign", 3)):
         mod = types.ModuleType(name)
         mod.main = lambda argv, name=name, rc=rc: calls.append((name, list(argv))) or rc
         monkeypatch.setitem(sys.modules, name, mod)
     assert cli.main(["bench", "peers", "--fast", "x"]) == 0
     assert cli.main(["campaign", "--help"]) == 3
     assert calls == [
-        ("tmpc.bench_peers", ["--fast", "x"]),
-        ("tmpc.campaign", ["--help"]),
+        ("tmpc_studies.bench_peers", ["--fast", "x"]),
+        ("tmpc_studies.campaign", ["--help"]),
     ]
 
 
@@ -519,10 +519,10 @@ def test_cli_register_command(monkeypatch: pytest.MonkeyPatch) -> None:
 
 @pytest.fixture(scope="module")
 def paper_cli_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
-    """Run ``python -m tmpc paper --out DIR --steps 25`` once; return (DIR, stdout)."""
+    """Run ``python -m tmpc_studies paper --out DIR --steps 25`` once; return (DIR, stdout)."""
     out = tmp_path_factory.mktemp("paper") / "out"
     proc = subprocess.run(
-        [sys.executable, "-m", "tmpc", "paper", "--out", str(out), "--steps", "25"],
+        [sys.executable, "-m", "tmpc_studies", "paper", "--out", str(out), "--steps", "25"],
         check=False,
         capture_output=True,
         text=True,

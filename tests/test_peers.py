@@ -1,4 +1,4 @@
-"""tmpc against the independent CasADi formulation of OCP (18) (``tmpc.peers``).
+"""tmpc against the independent CasADi formulation of OCP (18) (``tmpc_studies.peers``).
 
 Needs tmpc's Rust extension (``tmpc._core``) and casadi. The CasADi reference value of each
 cold problem is the best of a multistart (structured Lemma 2 guesses plus random
@@ -15,7 +15,7 @@ import casadi  # noqa: F401  (the bench extra; a missing install must fail, not 
 import numpy as np
 import pytest
 import tmpc
-from tmpc import peers
+from tmpc_studies import peers
 
 PAPER = peers.paper_setup()
 SECOND = peers.second_setup()

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
-_PEERS_PATH = Path(__file__).resolve().parents[1] / "python" / "tmpc" / "peers.py"
+_PEERS_PATH = Path(__file__).resolve().parents[1] / "studies" / "tmpc_studies" / "peers.py"
 
 
 def _load_peers():

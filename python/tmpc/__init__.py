@@ -50,15 +50,22 @@ Results are values: their arrays are read-only, and every class (controllers
 included, rebuilt from their settings with a cold warm start) pickles and
 copies, so ``spawn`` multiprocessing pools can send them.
 
-Submodules (imported on first use): :mod:`tmpc.paper` (the experiment of
-Section VI), :mod:`tmpc.plots` (its figures; needs matplotlib), :mod:`tmpc.cli`
-(``python -m tmpc``).
+**Units and meaning.** The state is ``x = (x1, x2, x3)``: the position of the
+midpoint of the wheel axle in metres and the heading in radians, counter-clockwise
+from the x1 axis. The input is ``u = (u1, u2)``: forward speed in m/s and turn
+rate in rad/s (ROS: ``u1`` is ``linear.x`` and ``u2`` is ``angular.z`` of a
+Twist). The wheel speeds of (2), ``omega_1 = (2 u1 - b u2) / d`` (left) and
+``omega_2 = (2 u1 + b u2) / d`` (right), are in rad/s (:meth:`Robot.wheel_speeds`),
+with ``d`` the wheel diameter and ``b`` the track width in metres, and
+``|omega_i| <= omega_max`` is the input set U of (4).
+
+This package is the controller library only; numpy is its one dependency. The
+studies (the paper's experiment, the campaign, the peer and multistart benches,
+the command line ``python -m tmpc_studies``) are the separate package
+``tmpc_studies`` in the repository's ``studies/`` directory.
 """
 
 from __future__ import annotations
-
-import importlib
-from typing import TYPE_CHECKING, Any
 
 from tmpc._core import (
     ClosedLoop,
@@ -80,9 +87,6 @@ from tmpc._core import (
     xi,
 )
 
-if TYPE_CHECKING:
-    from tmpc import cli, paper, plots
-
 __all__ = [
     "ClosedLoop",
     "Controller",
@@ -94,29 +98,11 @@ __all__ = [
     "Workspace",
     "__version__",
     "aux_point",
-    "cli",
     "constants",
     "discretize",
     "maneuvers",
-    "paper",
-    "plots",
     "setup",
     "simulate",
     "stage_cost",
     "xi",
 ]
-
-# Submodules loaded lazily (PEP 562), so ``import tmpc`` does not import matplotlib.
-_SUBMODULES = frozenset({"cli", "paper", "plots"})
-
-
-def __getattr__(name: str) -> Any:
-    """Import the submodules ``cli``, ``paper`` and ``plots`` on first attribute access."""
-    if name in _SUBMODULES:
-        return importlib.import_module(f"tmpc.{name}")
-    raise AttributeError(f"module 'tmpc' has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    """List the public names, the lazy submodules included."""
-    return sorted(set(globals()) | set(__all__))

@@ -1,14 +1,14 @@
-"""Command line of tmpc: ``python -m tmpc <command> ...``.
+"""Command line of tmpc: ``python -m tmpc_studies <command> ...``.
 
 Commands
 --------
 ``paper``
-    The Section VI experiment (:func:`tmpc.paper.run`):
-    ``python -m tmpc paper --out DIR [--steps K] [--horizons 1 5] [--quiet]``.
+    The Section VI experiment (:func:`tmpc_studies.paper.run`):
+    ``python -m tmpc_studies paper --out DIR [--steps K] [--horizons 1 5] [--quiet]``.
 ``bench peers``
-    Delegated to ``tmpc.bench_peers.main(argv)``.
+    Delegated to ``tmpc_studies.bench_peers.main(argv)``.
 ``campaign``
-    Delegated to ``tmpc.campaign.main(argv)``.
+    Delegated to ``tmpc_studies.campaign.main(argv)``.
 
 A delegated command is a module with a ``main(argv: list[str]) -> int | None``
 function; everything after the command words is handed to it unparsed, and the
@@ -30,7 +30,7 @@ from pathlib import Path
 
 __all__ = ["DELEGATED", "Delegated", "build_parser", "main", "register_command"]
 
-PROG = "python -m tmpc"
+PROG = "python -m tmpc_studies"
 
 
 @dataclass(frozen=True)
@@ -40,7 +40,7 @@ class Delegated:
     Attributes
     ----------
     module : str
-        Module with a ``main(argv)`` function, e.g. ``"tmpc.campaign"``.
+        Module with a ``main(argv)`` function, e.g. ``"tmpc_studies.campaign"``.
     help : str
         One-line description shown by ``--help``.
     """
@@ -52,14 +52,17 @@ class Delegated:
 #: Delegated sub-commands, keyed by their command words.
 DELEGATED: dict[tuple[str, ...], Delegated] = {
     ("bench", "peers"): Delegated(
-        "tmpc.bench_peers", "compare tmpc against peer solvers (tmpc.bench_peers)"
+        "tmpc_studies.bench_peers", "compare tmpc against peer solvers (tmpc_studies.bench_peers)"
     ),
     ("bench", "multistart"): Delegated(
-        "tmpc.multistart_check",
-        "issue 3 check: tmpc's cold multistart vs an IPOPT multistart (tmpc.multistart_check)",
+        "tmpc_studies.multistart_check",
+        "tmpc's cold multistart vs an IPOPT multistart (tmpc_studies.multistart_check)",
+    ),
+    ("bench", "overhead"): Delegated(
+        "tmpc_studies.bench", "the Python call overhead of Controller.step (tmpc_studies.bench)"
     ),
     ("campaign",): Delegated(
-        "tmpc.campaign", "run an experiment campaign (tmpc.campaign)"
+        "tmpc_studies.campaign", "run an experiment campaign (tmpc_studies.campaign)"
     ),
 }
 
@@ -100,7 +103,7 @@ def _positive_int(text: str) -> int:
 
 def _cmd_paper(ns: argparse.Namespace) -> int:
     """Run ``paper``: the Section VI experiment, then print the table."""
-    from tmpc import paper
+    from tmpc_studies import paper
 
     try:
         summary = paper.run(

@@ -1,10 +1,10 @@
-"""``python -m tmpc bench peers --out DIR [--quick]``: tmpc against CasADi peers.
+"""``python -m tmpc_studies bench peers --out DIR [--quick]``: tmpc against CasADi peers.
 
-For each solver (tmpc, IPOPT, FATROP, CasADi sqpmethod; see :mod:`tmpc.peers` for their
+For each solver (tmpc, IPOPT, FATROP, CasADi sqpmethod; see :mod:`tmpc_studies.peers` for their
 configurations) and each problem group
 
 * ``paper-N1``, ``paper-N5``: the three starts (26) of Section VI, horizons 1 and 5;
-* ``pentagon-N3``: random starts of :func:`tmpc.peers.second_setup` (horizon 3);
+* ``pentagon-N3``: random starts of :func:`tmpc_studies.peers.second_setup` (horizon 3);
 
 it runs warm-started MPC closed loops (feedback (19), plant ``x+ = f(x, u0)``) and measures
 the wall time of each Python ``step`` call. Caches are warmed by a short untimed loop first,
@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from tmpc import peers
+from tmpc_studies import peers
 
 ALL_SOLVERS = ("tmpc", "ipopt", "fatrop", "sqpmethod")
 
@@ -652,9 +652,9 @@ def _jsonable(o):
 
 
 def main(argv=None) -> int:
-    """Entry point of ``python -m tmpc bench peers``; returns the process exit code."""
+    """Entry point of ``python -m tmpc_studies bench peers``; returns the process exit code."""
     ap = argparse.ArgumentParser(
-        prog="python -m tmpc bench peers",
+        prog="python -m tmpc_studies bench peers",
         description="Benchmark tmpc against CasADi solvers.",
     )
     ap.add_argument("--out", required=True, help="output directory")

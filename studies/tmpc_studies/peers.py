@@ -72,8 +72,25 @@ import time
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-import casadi as ca
 import numpy as np
+
+
+class _LazyCasadi:
+    """``casadi``, imported on first use, so that importing this module (and every ``--help``)
+    works without the ``bench`` extra; a missing casadi is one clear error naming the extra."""
+
+    def __getattr__(self, name: str):
+        try:
+            import casadi
+        except ImportError as e:
+            raise ModuleNotFoundError(
+                "the CasADi peers need casadi: pip install './studies[bench]'"
+            ) from e
+        globals()["ca"] = casadi
+        return getattr(casadi, name)
+
+
+ca = _LazyCasadi()
 
 __all__ = [
     "FATROP_BOUND_SHRINK",
@@ -311,7 +328,8 @@ def random_starts(
 
 
 def _is_casadi(*args) -> bool:
-    return any(isinstance(a, (ca.SX, ca.MX, ca.DM)) for a in args)
+    # by the type's module, so that numpy arguments never import casadi
+    return any(type(a).__module__.split(".")[0] == "casadi" for a in args)
 
 
 def sinc(a):

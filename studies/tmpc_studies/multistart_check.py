@@ -1,4 +1,4 @@
-"""``python -m tmpc bench multistart``: is tmpc's cold multistart globally best? (issue 3)
+"""``python -m tmpc_studies bench multistart``: is tmpc's cold multistart globally best? (issue 3)
 
 Acceptance check of issue 3: *a cold solve must start from every Lemma 2 variant of guess (24)
 and from further structured or perturbed guesses, and return the best converged solution. On
@@ -7,21 +7,21 @@ solve must find the best value found by that solver (to 1e-7 relative) in at lea
 cases.*
 
 For every configuration (setup, horizon N) and every start state ``x0`` (seeded, uniform in
-``X ∩ E`` by :func:`tmpc.peers.random_starts`; the same states for every horizon of a setup):
+``X ∩ E`` by :func:`tmpc_studies.peers.random_starts`; the same states for every horizon of a setup):
 
 * **tmpc**: ``ctrl.solve(x0).cost`` of a fresh ``tmpc.Controller`` (``reset()`` before every
-  solve) built by :func:`tmpc.peers.tmpc_controller` from the same :class:`tmpc.peers.Setup`
+  solve) built by :func:`tmpc_studies.peers.tmpc_controller` from the same :class:`tmpc_studies.peers.Setup`
   as the CasADi problem. Before any case runs, the two formulations are checked to be the same
   problem (:func:`problem_identity`): robot, workspace, target, ``dt``, ``eta``, ``Q``, ``R``,
   ``beta`` and horizon read back from the controller, and the model ``f``, the auxiliary point
   ``g``, ``l`` and ``l_phi`` of both evaluated at random points. On every case the objective of
   both formulations is also compared on IPOPT's best sequence (``Controller.evaluate``), and
-  tmpc's own solution is re-checked with the independent :func:`tmpc.peers.constraint_violation`
-  and :func:`tmpc.peers.total_cost`.
-* **IPOPT** (:class:`tmpc.peers.CasadiOCP` ``"ipopt"``: exact Hessian, tol 1e-10,
+  tmpc's own solution is re-checked with the independent :func:`tmpc_studies.peers.constraint_violation`
+  and :func:`tmpc_studies.peers.total_cost`.
+* **IPOPT** (:class:`tmpc_studies.peers.CasadiOCP` ``"ipopt"``: exact Hessian, tol 1e-10,
   ``bound_relax_factor = 0``) from
 
-  (a) every structured guess of :func:`tmpc.peers.initial_guesses` (``N`` zeros + each Lemma 2
+  (a) every structured guess of :func:`tmpc_studies.peers.initial_guesses` (``N`` zeros + each Lemma 2
       maneuver, and each maneuver's path spread over all ``N + 4`` steps);
   (b) ``--random-starts`` random guesses, two kinds alternating (``uniform`` first):
 
@@ -33,10 +33,10 @@ For every configuration (setup, horizon N) and every start state ``x0`` (seeded,
         infeasible: outside ``C``, terminal equality violated);
       * ``perturbed[i]``: a structured guess (cycled) with Gaussian noise on the inputs
         (``sigma = (0.5 d omega_max, 0.3 eta pi/dt)``, ``u2`` clipped to 0.95 of ``D``),
-        states by rollout; the random part of :func:`tmpc.peers.initial_guesses`.
+        states by rollout; the random part of :func:`tmpc_studies.peers.initial_guesses`.
 
   seeded by ``(--seed, setup, N, case)``. An IPOPT result counts only if IPOPT reports
-  success **and** its largest violation of (18) (:func:`tmpc.peers.constraint_violation`,
+  success **and** its largest violation of (18) (:func:`tmpc_studies.peers.constraint_violation`,
   evaluated independently in numpy) is ``<= 1e-8``. ``best`` is the lowest such value.
 
 A case is a **success** if ``tmpc <= best * (1 + 1e-7)``; the gap is ``(tmpc - best) / best``
@@ -68,7 +68,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import numpy as np
 
-from tmpc import peers
+from tmpc_studies import peers
 
 __all__ = [
     "ACCEPT_VIOLATION",
@@ -235,7 +235,7 @@ def random_guesses(
 ) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """``n`` random guesses ``(label, u, x)``: ``uniform[i]`` and ``perturbed[i]`` alternating.
 
-    ``structured`` is the list of :func:`tmpc.peers.initial_guesses` to perturb (computed if
+    ``structured`` is the list of :func:`tmpc_studies.peers.initial_guesses` to perturb (computed if
     ``None``). States are rollouts of the exact model from ``x0``.
     """
     x0 = np.asarray(x0, dtype=float)
@@ -578,7 +578,7 @@ def _jsonable(o):
 
 def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="python -m tmpc bench multistart",
+        prog="python -m tmpc_studies bench multistart",
         description="Issue 3 acceptance check: tmpc's cold multistart value vs the best of an "
         "IPOPT multistart (structured + random starts) on random states.",
     )
@@ -631,7 +631,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Entry point of ``python -m tmpc bench multistart``; returns the exit code."""
+    """Entry point of ``python -m tmpc_studies bench multistart``; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
     ap = _parser()
     a = ap.parse_args(argv)
@@ -662,7 +662,7 @@ def main(argv=None) -> int:
 
     result: dict = {
         "config": {
-            "command": "python -m tmpc bench multistart " + " ".join(argv),
+            "command": "python -m tmpc_studies bench multistart " + " ".join(argv),
             "states": n_states,
             "random_starts": n_random,
             "seed": a.seed,

@@ -1,6 +1,6 @@
 """Randomized closed-loop campaigns, faults and disturbances (issue 6).
 
-``python -m tmpc campaign --out DIR [--starts 1000] [--seed 0] [--setups paper,wide,pentagon]
+``python -m tmpc_studies campaign --out DIR [--starts 1000] [--seed 0] [--setups paper,wide,pentagon]
 [--horizons 1 3 5] [--steps 80] [--workers N] [--scheduler ADDRESS] [--quick] [--faults]
 [--edges [--polygons P] [--families F,...]] [--check]``
 
@@ -648,7 +648,7 @@ def closed_loop(
     us = np.array(cmds).reshape(-1, 2)
     viol = geom.dense_violation(xs_arr, us)
     err = geom.error(np.array(states))
-    from tmpc.paper import settle_step
+    from tmpc_studies.paper import settle_step
 
     complete = not errors and nonfinite == 0 and len(values) == steps + 1
     settle = settle_step(err, CONVERGENCE_TOL) if complete else None
@@ -1785,7 +1785,7 @@ def edge_loop(
       (25) at undisturbed loops.
     """
     import tmpc
-    from tmpc.paper import settle_step
+    from tmpc_studies.paper import settle_step
 
     setup = target.setup
     geom = _Geometry(setup)
@@ -2843,9 +2843,9 @@ def _positive(s: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """Parser of ``python -m tmpc campaign``."""
+    """Parser of ``python -m tmpc_studies campaign``."""
     p = argparse.ArgumentParser(
-        prog="python -m tmpc campaign",
+        prog="python -m tmpc_studies campaign",
         description="Randomized closed-loop campaign (issue 6): random starts in X∩E for "
         "several setups and horizons; writes DIR/campaign.json, DIR/campaign.md, "
         "DIR/starts.png.",
@@ -2938,7 +2938,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``python -m tmpc campaign``; return the exit code.
+    """Run ``python -m tmpc_studies campaign``; return the exit code.
 
     0: the report was written (with ``--check``: and every run converged with no violation and
     no (25) failure, else 1); 2: usage error.
@@ -2994,7 +2994,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main_edges(ns: argparse.Namespace) -> int:
-    """``python -m tmpc campaign --edges ...``."""
+    """``python -m tmpc_studies campaign --edges ...``."""
     if ns.faults:
         print("campaign: --faults cannot be combined with --edges", file=sys.stderr)
         return 2

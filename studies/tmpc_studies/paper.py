@@ -10,7 +10,7 @@ three initial states (26), simulated for the horizons ``N = 1`` and ``N = 5``.
 This module holds that setup as constants, builds the matching
 :class:`tmpc.Controller`, runs the six closed loops, checks the value decrease
 (25) at every step, prints a table and writes ``summary.json`` together with the
-figures ``fig3.png`` and ``fig4.png`` (see :mod:`tmpc.plots`).
+figures ``fig3.png`` and ``fig4.png`` (see :mod:`tmpc_studies.plots`).
 
 The compiled extension is imported lazily inside the functions that need it, so
 the constants and the pure helpers (:func:`reference_constants`,
@@ -19,7 +19,7 @@ it.
 
 Examples
 --------
->>> from tmpc import paper
+>>> from tmpc_studies import paper
 >>> paper.INITIAL_STATES.shape
 (3, 3)
 >>> summary = paper.run("out/paper", steps=60)  # doctest: +SKIP
@@ -603,7 +603,7 @@ def run(
     tmpc.TmpcError, tmpc.SolverError
         From the extension.
     """
-    from tmpc import plots
+    from tmpc_studies import plots
 
     steps = int(steps)
     hs = tuple(int(n) for n in horizons)

@@ -9,7 +9,7 @@ controller and building the returned array. Cold steps (first step of each loop)
 
 Usage::
 
-    python -m tmpc.bench [--min-steps 1000] [--horizons 1 5]
+    python -m tmpc_studies.bench [--min-steps 1000] [--horizons 1 5]
 
 Prints a table; makes no assertions.
 """
@@ -50,7 +50,7 @@ def measure(
         ``wall - rust`` [s], ``paths``: the path of each step.
     """
     import tmpc
-    from tmpc import paper
+    from tmpc_studies import paper
 
     ctrl = paper.controller(horizon)
     wall: list[float] = []
@@ -95,9 +95,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         Exit code 0.
     """
     p = argparse.ArgumentParser(
-        prog="python -m tmpc.bench", description=__doc__.split("\n")[0]
+        prog="python -m tmpc_studies bench overhead", description=__doc__.split("\n")[0]
     )
-    p.add_argument("--min-steps", type=int, default=1000, help="warm steps per horizon")
+    p.add_argument("--min-steps", type=int, default=1000, help="warm steps per horizon (default 1000)")
     p.add_argument("--horizons", type=int, nargs="+", default=[1, 5], help="horizons N")
     ns = p.parse_args(argv)
 

@@ -93,6 +93,8 @@ from typing import Any
 
 import numpy as np
 
+from tmpc_studies import paper as _paper
+
 __all__ = [
     "CONVERGENCE_TOL",
     "DECREASE_REL_TOL",
@@ -139,10 +141,12 @@ __all__ = [
     "write_report",
 ]
 
-#: ``||x - x*||`` (heading difference wrapped to (-pi, pi]) below which a run has converged.
-CONVERGENCE_TOL: float = 1e-3
-#: (25) fails at step k if its margin is ``< -DECREASE_REL_TOL * max(1, V_N(x_k))``.
-DECREASE_REL_TOL: float = 1e-9
+#: ``||x - x*||`` (heading difference wrapped to (-pi, pi]) below which a run has converged
+#: (the paper experiment's tolerance).
+CONVERGENCE_TOL: float = _paper.CONVERGENCE_TOL
+#: (25) fails at step k if its margin is ``< -DECREASE_REL_TOL * max(1, V_N(x_k))`` (as in the
+#: paper experiment).
+DECREASE_REL_TOL: float = _paper.DECREASE_REL_TOL
 #: A continuous-time violation above this (the core's ``SET_TOL``) counts as a violation.
 VIOLATION_TOL: float = 1e-9
 #: Sub-intervals per sampling period of the dense continuous-time check (65 points).
@@ -255,16 +259,17 @@ SETUPS: dict[str, Setup] = {
         name="paper",
         description="Section VI: d = b = 0.1 m, omega_max = 5/s, dt = 0.5 s, C = [-2, 2]^2, "
         "x* = (1.5, 1.5, 0), eta = 0.75, Q = diag(1, 1, 0.2), R = diag(1.5, 0.5), beta = 10",
-        wheel_diameter=0.1,
-        track_width=0.1,
-        omega_max=5.0,
-        vertices=((-2.0, -2.0), (2.0, -2.0), (2.0, 2.0), (-2.0, 2.0)),
-        target=(1.5, 1.5, 0.0),
-        dt=0.5,
-        eta=0.75,
-        Q=_diag(1.0, 1.0, 0.2),
-        R=_diag(1.5, 0.5),
-        beta=10.0,
+        # the one definition (the Rust core's OcpSpec::paper, through tmpc_studies.paper)
+        wheel_diameter=_paper.WHEEL_DIAMETER,
+        track_width=_paper.TRACK_WIDTH,
+        omega_max=_paper.OMEGA_MAX,
+        vertices=tuple((float(x), float(y)) for x, y in _paper._VERTICES),
+        target=(float(_paper.TARGET[0]), float(_paper.TARGET[1]), float(_paper.TARGET[2])),
+        dt=_paper.DT,
+        eta=_paper.ETA,
+        Q=tuple(tuple(float(v) for v in row) for row in _paper.Q),
+        R=tuple(tuple(float(v) for v in row) for row in _paper.R),
+        beta=_paper.BETA,
     ),
     "wide": Setup(
         name="wide",

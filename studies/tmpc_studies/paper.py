@@ -37,6 +37,7 @@ from types import MappingProxyType, ModuleType
 from typing import Any
 
 import numpy as np
+import tmpc as _tmpc
 
 __all__ = [
     "BETA",
@@ -81,12 +82,17 @@ def _frozen(a: Any) -> np.ndarray:
 
 # --- Section VI parameters -------------------------------------------------------------
 
+# The setup is defined once, in the Rust core (``OcpSpec::paper``); ``tmpc.setup("paper")``
+# gives its parameters.
+_SETUP = _tmpc.setup("paper")
+_VERTICES = np.asarray(_SETUP["vertices"])
+
 #: Wheel diameter ``d`` [m].
-WHEEL_DIAMETER: float = 0.1
+WHEEL_DIAMETER: float = float(_SETUP["wheel_diameter"])
 #: Track width ``b`` [m].
-TRACK_WIDTH: float = 0.1
-#: Bound ``omega_max`` on the wheel angular speeds [1/s], see (2) and (4).
-OMEGA_MAX: float = 5.0
+TRACK_WIDTH: float = float(_SETUP["track_width"])
+#: Bound ``omega_max`` on the wheel angular speeds [rad/s], see (2) and (4).
+OMEGA_MAX: float = float(_SETUP["omega_max"])
 #: Keyword arguments of :class:`tmpc.Robot` for the Section VI robot.
 ROBOT: Mapping[str, float] = MappingProxyType(
     {
@@ -97,20 +103,25 @@ ROBOT: Mapping[str, float] = MappingProxyType(
 )
 #: Keyword arguments of :meth:`tmpc.Workspace.box`: ``C = {p : ||p||_inf <= 2 m}``.
 WORKSPACE: Mapping[str, float] = MappingProxyType(
-    {"xmin": -2.0, "xmax": 2.0, "ymin": -2.0, "ymax": 2.0}
+    {
+        "xmin": float(_VERTICES[:, 0].min()),
+        "xmax": float(_VERTICES[:, 0].max()),
+        "ymin": float(_VERTICES[:, 1].min()),
+        "ymax": float(_VERTICES[:, 1].max()),
+    }
 )
 #: Sampling period ``dt`` [s].
-DT: float = 0.5
+DT: float = float(_SETUP["dt"])
 #: Parameter ``eta`` of the rotation bound ``D`` (11).
-ETA: float = 0.75
+ETA: float = float(_SETUP["eta"])
 #: State weight ``Q`` of the stage cost (8).
-Q: np.ndarray = _frozen(np.diag([1.0, 1.0, 0.2]))
+Q: np.ndarray = _frozen(_SETUP["Q"])
 #: Input weight ``R`` of the stage cost (8).
-R: np.ndarray = _frozen(np.diag([1.5, 0.5]))
+R: np.ndarray = _frozen(_SETUP["R"])
 #: Extra input weight ``beta`` of the terminal stage cost ``l_phi`` (Section VI value).
-BETA: float = 10.0
+BETA: float = float(_SETUP["beta"])
 #: Target state ``x*`` [m, m, rad].
-TARGET: np.ndarray = _frozen([1.5, 1.5, 0.0])
+TARGET: np.ndarray = _frozen(_SETUP["target"])
 #: The three initial states (26), one per row [m, m, rad].
 INITIAL_STATES: np.ndarray = _frozen(
     [

@@ -242,24 +242,41 @@ def polygon_halfspaces(vertices: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return normals, b
 
 
+def _core_setup(name: str) -> Setup:
+    """The setup ``name`` as defined once in the Rust core (``tmpc.setup``): only its data is
+    taken from tmpc; the formulation here stays independent."""
+    import tmpc
+
+    p = tmpc.setup(name)
+    v = np.asarray(p["vertices"], dtype=float)
+    is_box = len(v) == 4 and len(set(v[:, 0])) == 2 and len(set(v[:, 1])) == 2
+    return Setup(
+        name=name,
+        robot=Robot(
+            wheel_diameter=p["wheel_diameter"],
+            track_width=p["track_width"],
+            omega_max=p["omega_max"],
+        ),
+        dt=p["dt"],
+        eta=p["eta"],
+        Q=np.asarray(p["Q"]),
+        R=np.asarray(p["R"]),
+        beta=p["beta"],
+        target=np.asarray(p["target"]),
+        vertices=v,
+        box=(
+            (float(v[:, 0].min()), float(v[:, 0].max()), float(v[:, 1].min()), float(v[:, 1].max()))
+            if is_box
+            else None
+        ),
+    )
+
+
 def paper_setup() -> Setup:
     """Section VI of the paper: ``b = d = 0.1``, ``omega_max = 5``, ``dt = 0.5``,
     ``C = [-2, 2]^2``, ``eta = 0.75``, ``Q = diag(1, 1, 0.2)``, ``R = diag(1.5, 0.5)``,
-    ``beta = 10``, ``x* = (1.5, 1.5, 0)``."""
-    return Setup.from_box(
-        "paper",
-        -2.0,
-        2.0,
-        -2.0,
-        2.0,
-        robot=Robot(wheel_diameter=0.1, track_width=0.1, omega_max=5.0),
-        dt=0.5,
-        eta=0.75,
-        Q=np.diag([1.0, 1.0, 0.2]),
-        R=np.diag([1.5, 0.5]),
-        beta=10.0,
-        target=np.array([1.5, 1.5, 0.0]),
-    )
+    ``beta = 10``, ``x* = (1.5, 1.5, 0)`` (``tmpc.setup("paper")``)."""
+    return _core_setup("paper")
 
 
 def paper_starts() -> list[np.ndarray]:
@@ -287,19 +304,7 @@ def second_setup() -> Setup:
     * ``Q = diag(1, 2, 0.3)``, ``R = diag(1, 0.2)``, ``beta = 20``;
     * horizon :data:`SECOND_HORIZON` ``= 3``; starts from :func:`random_starts`.
     """
-    return Setup(
-        name="pentagon",
-        robot=Robot(wheel_diameter=0.15, track_width=0.3, omega_max=8.0),
-        dt=0.3,
-        eta=0.6,
-        Q=np.diag([1.0, 2.0, 0.3]),
-        R=np.diag([1.0, 0.2]),
-        beta=20.0,
-        target=np.array([0.5, 0.5, 0.25 * math.pi]),
-        vertices=np.array(
-            [[-3.0, -1.0], [1.0, -1.0], [1.5, 0.8], [0.0, 2.0], [-3.0, 1.5]]
-        ),
-    )
+    return _core_setup("pentagon")
 
 
 def random_starts(

@@ -586,7 +586,7 @@ def test_edges_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert C.main([*argv, "--families", "box_corner", "--steps", "20", "--quiet"]) == 0
     assert {p.name for p in out.iterdir()} == {"edges.json", "edges.md"}
     text = capsys.readouterr().out
-    assert "edges study (issue 10):" in text and "- closed loops: 8 (8 with" in text
+    assert "edges study:" in text and "- closed loops: 8 (8 with" in text
     assert json.loads((out / "edges.json").read_text())["config"]["targets"] == 1
     assert C.main([*argv, "--faults"]) == 2
     assert C.main([*argv, "--families", "nope"]) == 2

@@ -1,4 +1,4 @@
-"""Randomized closed-loop campaigns, faults and disturbances (issue 6).
+"""Randomized closed-loop campaigns, faults and disturbances.
 
 ``python -m tmpc_studies campaign --out DIR [--starts 1000] [--seed 0] [--setups paper,wide,pentagon]
 [--horizons 1 3 5] [--steps 80] [--workers N] [--scheduler ADDRESS] [--quick] [--faults]
@@ -47,7 +47,7 @@ simulated robot itself is not clipped: how far its true continuous-time path lea
 reported as ``plant_max_outside``. Any exception the controller raises for a measured state in
 X∩E is recorded in ``errors`` (the goal, and what the tests check, is none).
 
-**Edges study** (issue 10; ``--edges [--starts K] [--polygons P] [--families F,...]``, run
+**Edges study** (``--edges [--starts K] [--polygons P] [--families F,...]``, run
 instead of the random campaign, :func:`run_edges`): targets ON an edge or AT a vertex of C,
 where the old campaign never put one (:func:`edge_targets`): the four edges and four corners
 of the box C = [-2, 2]^2 with headings into the walls, along them, inward and oblique (the
@@ -1228,7 +1228,7 @@ def run_faults(
     return rep
 
 
-# --- edges study (issue 10) ----------------------------------------------------------------
+# --- edges study --------------------------------------------------------------------------
 
 #: Sizes of the measurement disturbances of the edges study: the Euclidean norm of the additive
 #: offset of (x1 [m], x2 [m], x3 [rad]), around each tolerance of the core.
@@ -2184,7 +2184,7 @@ def run_edges(
     cases: Sequence[EdgeCase] = EDGE_CASES,
     chunk: int = EDGE_CHUNK,
 ) -> dict[str, Any]:
-    """Run the edges study (issue 10): targets on the boundary of C, closed loops from starts on
+    """Run the edges study: targets on the boundary of C, closed loops from starts on
     the boundary and inside, with and without measurement disturbances.
 
     Closed loops: ``len(targets) * len(horizons) * starts * len(cases)`` (default: 90 targets,
@@ -2733,7 +2733,7 @@ def format_edges_markdown(report: Mapping[str, Any]) -> str:
     c = report["config"]
     s = report["summary"]
     lines = [
-        "# tmpc edges study (issue 10)",
+        "# tmpc edges study",
         "",
         (
             f"{c['targets']} targets on the boundary of C ({', '.join(c['families'])}; "
@@ -2851,7 +2851,7 @@ def build_parser() -> argparse.ArgumentParser:
     """Parser of ``python -m tmpc_studies campaign``."""
     p = argparse.ArgumentParser(
         prog="python -m tmpc_studies campaign",
-        description="Randomized closed-loop campaign (issue 6): random starts in X∩E for "
+        description="Randomized closed-loop campaign: random starts in X∩E for "
         "several setups and horizons; writes DIR/campaign.json, DIR/campaign.md, "
         "DIR/starts.png.",
     )
@@ -2912,7 +2912,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--edges",
         action="store_true",
-        help="run the edges study (issue 10) instead of the random campaign: targets on an "
+        help="run the edges study instead of the random campaign: targets on an "
         "edge or at a vertex of C, starts on the boundary and inside, disturbances around "
         "each tolerance, beta below and above q/r; writes DIR/edges.json and DIR/edges.md. "
         f"--starts is then the starts per target and horizon (default {EDGE_STARTS}; "
@@ -3036,7 +3036,7 @@ def _main_edges(ns: argparse.Namespace) -> int:
         print(f"campaign: {exc}", file=sys.stderr)
         return 2
     paths = write_edges_report(report, ns.out)
-    print("edges study (issue 10):")
+    print("edges study:")
     print("\n".join(edges_headline(report)))
     for m, n in report["summary"]["messages"][:5]:
         print(f"  {n} x {m[:200]}")

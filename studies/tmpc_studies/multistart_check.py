@@ -1,6 +1,6 @@
-"""``python -m tmpc_studies bench multistart``: is tmpc's cold multistart globally best? (issue 3)
+"""``python -m tmpc_studies bench multistart``: is tmpc's cold multistart globally best?
 
-Acceptance check of issue 3: *a cold solve must start from every Lemma 2 variant of guess (24)
+The acceptance check of the cold solve: *a cold solve must start from every Lemma 2 variant of guess (24)
 and from further structured or perturbed guesses, and return the best converged solution. On
 random states, compare with an independent NLP solver run from many random starts; the cold
 solve must find the best value found by that solver (to 1e-7 relative) in at least 99 % of
@@ -464,7 +464,7 @@ def _fmt(v, spec=".3g") -> str:
 def _markdown(result: dict) -> str:
     cfg = result["config"]
     lines = [
-        "# tmpc cold multistart vs IPOPT multistart (issue 3 acceptance check)",
+        "# tmpc cold multistart vs IPOPT multistart (acceptance check of the cold solve)",
         "",
         f"Command: `{cfg['command']}`",
         "",

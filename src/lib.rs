@@ -59,7 +59,7 @@ pub use simulation::{
     MAX_SIMULATION_STEPS,
 };
 pub use sqp::{
-    HessianMode, SqpReport, SqpSettings, SqpSolver, SqpStatus, WarmMultipliers, MAX_ITERATIONS,
-    SCREEN_MARGIN,
+    FaultInjection, HessianMode, SqpReport, SqpSettings, SqpSolver, SqpStatus, WarmMultipliers,
+    MAX_ITERATIONS, SCREEN_MARGIN,
 };
 pub use theory::{constants, Constants};

@@ -101,7 +101,9 @@ fn forced_qp_failures_fall_back_and_converge() {
     for period in [1usize, 3] {
         let settings = ControllerSettings {
             sqp: SqpSettings {
-                qp_failure_period: period,
+                faults: tmpc::FaultInjection {
+                    qp_failure_period: period,
+                },
                 ..Default::default()
             },
             ..Default::default()

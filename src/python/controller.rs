@@ -237,7 +237,7 @@ impl PyController {
         settings.sqp.kkt_tolerance = kkt_tolerance;
         settings.sqp.time_budget = budget;
         settings.sqp.hessian = parse_hessian(hessian)?;
-        settings.sqp.qp_failure_period = qp_failure_period;
+        settings.sqp.faults.qp_failure_period = qp_failure_period;
         let spec = OcpSpec {
             robot: robot.inner,
             workspace: workspace.inner.clone(),
@@ -338,7 +338,7 @@ impl PyController {
     /// (0: never).
     #[getter]
     fn qp_failure_period(&self) -> usize {
-        self.settings.sqp.qp_failure_period
+        self.settings.sqp.faults.qp_failure_period
     }
     /// Wall-time budget of one SQP solve [s], or None.
     #[getter]
@@ -392,7 +392,10 @@ impl PyController {
         kw.set_item("time_budget", self.time_budget)?;
         kw.set_item("hessian", self.hessian())?;
         kw.set_item("multistart_threads", self.settings.multistart_threads)?;
-        kw.set_item("qp_failure_period", self.settings.sqp.qp_failure_period)?;
+        kw.set_item(
+            "qp_failure_period",
+            self.settings.sqp.faults.qp_failure_period,
+        )?;
         kw.set_item("state_tolerance", self.settings.state_tolerance)?;
         kw.set_item("nominal_tolerance", self.settings.nominal_tolerance)?;
         kw.set_item("accept_tolerance", self.settings.accept_tolerance)?;

@@ -119,14 +119,23 @@ pub struct SqpSettings {
     /// at least [`SCREEN_MARGIN`] (it then solves the full QP, by convexity); otherwise, or if
     /// a row predicted active is omitted, the full QP is solved. Half the rows of the KKT
     /// system, about half the time per QP along the closed loops of Section VI. Off while
-    /// `qp_failure_period` injects faults (so their count is that of the full QPs).
+    /// [`FaultInjection`] injects faults (so their count is that of the full QPs).
     pub screen_qp: bool,
     /// Print one line per SQP iteration to stderr (cost, violation, KKT residual, step length,
     /// merit parameter). Default false.
     pub verbose: bool,
-    /// Fault injection for robustness tests: when `k > 0`, every `k`-th QP of a solve (counted
-    /// from 1, normal and elastic QPs alike) is reported as failed without calling Clarabel, as
-    /// if the QP solver had broken down. `0` (the default) never injects a failure.
+    /// Fault injection, for robustness tests only (off by default; never needed in a
+    /// controller).
+    pub faults: FaultInjection,
+}
+
+/// Fault injection into the SQP, for robustness tests of the certified fallback: the default
+/// injects nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct FaultInjection {
+    /// When `k > 0`, every `k`-th QP of a solve (counted from 1, normal and elastic QPs alike)
+    /// is reported as failed without calling Clarabel, as if the QP solver had broken down.
+    /// `0` (the default) never injects a failure.
     pub qp_failure_period: usize,
 }
 
@@ -143,7 +152,7 @@ impl Default for SqpSettings {
             armijo: 1e-4,
             min_step: 1e-10,
             elastic_weight: 1e3,
-            qp_failure_period: 0,
+            faults: FaultInjection::default(),
             screen_qp: true,
             verbose: false,
         }
@@ -331,13 +340,13 @@ enum QpUsed {
     Screened,
 }
 
-/// The fault injection of [`SqpSettings::qp_failure_period`]: counts the QPs of a solve.
-struct FaultInjection {
+/// The fault injection of [`FaultInjection::qp_failure_period`]: counts the QPs of a solve.
+struct FaultCounter {
     period: usize,
     count: usize,
 }
 
-impl FaultInjection {
+impl FaultCounter {
     fn new(period: usize) -> Self {
         Self { period, count: 0 }
     }
@@ -611,7 +620,7 @@ impl SqpSolver {
         };
         let exact = self.settings.hessian != HessianMode::GaussNewton;
         self.fallbacks_to_projection = 0;
-        let mut faults = FaultInjection::new(self.settings.qp_failure_period);
+        let mut faults = FaultCounter::new(self.settings.faults.qp_failure_period);
         let mut have_multipliers = warm_multipliers;
         loop {
             let cost = self.evaluate(true, exact);
@@ -749,7 +758,7 @@ impl SqpSolver {
     fn solve_subproblem(
         &mut self,
         report: &mut SqpReport,
-        faults: &mut FaultInjection,
+        faults: &mut FaultCounter,
     ) -> Result<QpUsed, SqpStatus> {
         if self.settings.screen_qp && faults.period == 0 && self.screen(report) {
             return Ok(QpUsed::Screened);

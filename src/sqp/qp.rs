@@ -255,6 +255,11 @@ pub(super) fn qp_csc(pat: &mut Pattern, m: usize, n: usize, vals: &[f64]) -> Csc
 }
 
 impl SqpSolver {
+    /// Build the QP (normal, or elastic with l1 slacks) for the problem shape: the constraint
+    /// pattern (equality rows, then each stage's rows, then the terminal equality, then the
+    /// elastic slacks), the Hessian pattern, the cones, and a harmless right-hand side for the
+    /// structure-only first build. `slots_out` receives the slots of each stage's variable
+    /// Jacobian entries.
     pub(super) fn build_qp(
         ocp: &Ocp,
         lay: &Layout,
@@ -262,136 +267,47 @@ impl SqpSolver {
         elastic: bool,
         mut slots_out: Option<&mut Vec<StageSlots>>,
     ) -> Qp {
-        let mut a = Pattern::default();
-        let mut p = Pattern::default();
-        let mut a_vals: Vec<f64> = Vec::new();
-        let put = |pat: &mut Pattern, vals: &mut Vec<f64>, r: usize, c: usize, v: f64| {
-            pat.push(r, c);
-            vals.push(v);
-        };
-        let ws = ocp.workspace();
-        let uset = ocp.input_set();
-        // equality rows
+        let mut a = Entries::default();
+        // x_0 = x0
         for i in 0..3 {
-            put(&mut a, &mut a_vals, i, lay.x(0) + i, 1.0);
+            a.put(i, lay.x(0) + i, 1.0);
         }
         for k in 0..lay.m {
-            let dyn_jac = a.rows.len();
-            for i in 0..3 {
-                for j in 0..5 {
-                    put(&mut a, &mut a_vals, lay.dyn_row(k) + i, lay.x(k) + j, 0.0);
-                }
-            }
-            for i in 0..3 {
-                put(
-                    &mut a,
-                    &mut a_vals,
-                    lay.dyn_row(k) + i,
-                    lay.x(k + 1) + i,
-                    -1.0,
-                );
-            }
-            let (u_row, d_row, g_row, x_row, e_row) = lay.stage_rows(k);
-            if let Some(r) = u_row {
-                for (i, (h, _)) in uset.halfspaces().iter().enumerate() {
-                    put(&mut a, &mut a_vals, r + i, lay.u(k), h[0]);
-                    put(&mut a, &mut a_vals, r + i, lay.u(k) + 1, h[1]);
-                }
-            }
-            for (i, s) in TurnRateSet::ROW_SIGNS.iter().enumerate() {
-                put(&mut a, &mut a_vals, d_row + i, lay.u(k) + 1, *s);
-            }
-            let g_rows = a.rows.len();
-            for i in 0..lay.nc {
-                for j in 0..5 {
-                    put(&mut a, &mut a_vals, g_row + i, lay.x(k) + j, 0.0);
-                }
-            }
-            if k >= 1 {
-                for (i, nrm) in ws.normals().iter().enumerate() {
-                    put(&mut a, &mut a_vals, x_row + i, lay.x(k), nrm[0]);
-                    put(&mut a, &mut a_vals, x_row + i, lay.x(k) + 1, nrm[1]);
-                }
-                for (i, s) in HeadingSet::ROW_SIGNS.iter().enumerate() {
-                    put(&mut a, &mut a_vals, e_row + i, lay.x(k) + 2, *s);
-                }
-            }
+            let slots = a.push_stage(ocp, lay, k);
             if let Some(s) = slots_out.as_deref_mut() {
-                s.push(StageSlots { dyn_jac, g_rows });
+                s.push(slots);
             }
         }
+        // x_M = x*
         for i in 0..3 {
-            put(
-                &mut a,
-                &mut a_vals,
-                lay.terminal_row() + i,
-                lay.x(lay.m) + i,
-                1.0,
-            );
+            a.put(lay.terminal_row() + i, lay.x(lay.m) + i, 1.0);
         }
-        // elastic slacks: two per dynamics row, one per g row, each with a row -s <= 0
-        let mut n = lay.n;
-        let mut rows = lay.rows();
         let mut q = vec![0.0; lay.n];
-        if elastic {
-            let mut slack_rows: Vec<(usize, f64)> = Vec::new();
-            for r in lay.dyn_row(0)..lay.terminal_row() {
-                slack_rows.push((r, 1.0));
-                slack_rows.push((r, -1.0));
-            }
-            for k in 0..lay.m {
-                let (_, _, g_row, _, _) = lay.stage_rows(k);
-                for i in 0..lay.nc {
-                    slack_rows.push((g_row + i, -1.0));
-                }
-            }
-            for (j, (r, s)) in slack_rows.iter().enumerate() {
-                put(&mut a, &mut a_vals, *r, n + j, *s);
-                put(&mut a, &mut a_vals, rows + j, n + j, -1.0);
-                q.push(settings.elastic_weight);
-            }
-            n += slack_rows.len();
-            rows += slack_rows.len();
-        }
-        // Hessian: upper triangle of each 5x5 stage block
-        // plus the coupling of (x_k, u_k) with x_{k+1} and the x_M block (dynamics penalty)
-        let mut p_vals = Vec::new();
-        for k in 0..lay.m {
-            for j in 0..5 {
-                for i in 0..=j {
-                    p.push(lay.x(k) + i, lay.x(k) + j);
-                    p_vals.push(if i == j { 1.0 } else { 0.0 });
-                }
-            }
-            for j in 0..3 {
-                for i in 0..5 {
-                    p.push(lay.x(k) + i, lay.x(k + 1) + j);
-                    p_vals.push(0.0);
-                }
-            }
-        }
-        for j in 0..3 {
-            for i in 0..=j {
-                p.push(lay.x(lay.m) + i, lay.x(lay.m) + j);
-                p_vals.push(if i == j { 1.0 } else { 0.0 });
-            }
-        }
-        let a_csc = a.csc(rows, n, &a_vals);
-        let p_csc = p.csc(n, n, &p_vals);
-        let a_nz = a_csc.nzval.clone();
-        let p_nz = p_csc.nzval.clone();
-        let mut cones = vec![SupportedConeT::ZeroConeT(lay.n_eq)];
-        cones.push(SupportedConeT::NonnegativeConeT(rows - lay.n_eq));
-        let mut b = vec![0.0; rows];
+        let (n, rows) = if elastic {
+            a.push_elastic_slacks(lay, settings.elastic_weight, &mut q)
+        } else {
+            (lay.n, lay.rows())
+        };
+        let (mut p, p_vals) = hessian_pattern(lay);
+        let Entries {
+            pat: mut a_pat,
+            vals: a_vals,
+        } = a;
+        let a_nz = a_pat.csc(rows, n, &a_vals).nzval;
+        let p_nz = p.csc(n, n, &p_vals).nzval;
+        let cones = vec![
+            SupportedConeT::ZeroConeT(lay.n_eq),
+            SupportedConeT::NonnegativeConeT(rows - lay.n_eq),
+        ];
         // a harmless b (all inequalities slack) for the structure-only first build
+        let mut b = vec![0.0; rows];
         for v in b.iter_mut().skip(lay.n_eq) {
             *v = 1.0;
         }
-        drop((a_csc, p_csc));
         Qp {
             n,
             rows,
-            a_pat: a,
+            a_pat,
             p_pat: p,
             a_slots: a_vals,
             p_slots: p_vals,
@@ -404,4 +320,115 @@ impl SqpSolver {
             settings: clarabel_settings(settings),
         }
     }
+}
+
+/// Entries of the constraint matrix in push order, with their initial values.
+#[derive(Default)]
+struct Entries {
+    pat: Pattern,
+    vals: Vec<f64>,
+}
+
+impl Entries {
+    fn put(&mut self, r: usize, c: usize, v: f64) {
+        self.pat.push(r, c);
+        self.vals.push(v);
+    }
+
+    /// The rows of stage `k`: dynamics (the Jacobian entries filled later, and `-I` on
+    /// `x_{k+1}`), U (`k < N`), D, g ∈ C (filled later), and for `k >= 1` X and E; the rows of
+    /// U, D and E come from the set types.
+    fn push_stage(&mut self, ocp: &Ocp, lay: &Layout, k: usize) -> StageSlots {
+        let dyn_jac = self.pat.rows.len();
+        for i in 0..3 {
+            for j in 0..5 {
+                self.put(lay.dyn_row(k) + i, lay.x(k) + j, 0.0);
+            }
+        }
+        for i in 0..3 {
+            self.put(lay.dyn_row(k) + i, lay.x(k + 1) + i, -1.0);
+        }
+        let (u_row, d_row, g_row, x_row, e_row) = lay.stage_rows(k);
+        if let Some(r) = u_row {
+            for (i, (h, _)) in ocp.input_set().halfspaces().iter().enumerate() {
+                self.put(r + i, lay.u(k), h[0]);
+                self.put(r + i, lay.u(k) + 1, h[1]);
+            }
+        }
+        for (i, s) in TurnRateSet::ROW_SIGNS.iter().enumerate() {
+            self.put(d_row + i, lay.u(k) + 1, *s);
+        }
+        let g_rows = self.pat.rows.len();
+        for i in 0..lay.nc {
+            for j in 0..5 {
+                self.put(g_row + i, lay.x(k) + j, 0.0);
+            }
+        }
+        if k >= 1 {
+            for (i, nrm) in ocp.workspace().normals().iter().enumerate() {
+                self.put(x_row + i, lay.x(k), nrm[0]);
+                self.put(x_row + i, lay.x(k) + 1, nrm[1]);
+            }
+            for (i, s) in HeadingSet::ROW_SIGNS.iter().enumerate() {
+                self.put(e_row + i, lay.x(k) + 2, *s);
+            }
+        }
+        StageSlots { dyn_jac, g_rows }
+    }
+
+    /// The elastic slacks: two per dynamics row, one per g row, each with a row `-s <= 0`, and
+    /// their l1 weights in `q`. Returns the QP's variables and rows.
+    fn push_elastic_slacks(
+        &mut self,
+        lay: &Layout,
+        weight: f64,
+        q: &mut Vec<f64>,
+    ) -> (usize, usize) {
+        let (n, rows) = (lay.n, lay.rows());
+        let mut slack_rows: Vec<(usize, f64)> = Vec::new();
+        for r in lay.dyn_row(0)..lay.terminal_row() {
+            slack_rows.push((r, 1.0));
+            slack_rows.push((r, -1.0));
+        }
+        for k in 0..lay.m {
+            let (_, _, g_row, _, _) = lay.stage_rows(k);
+            for i in 0..lay.nc {
+                slack_rows.push((g_row + i, -1.0));
+            }
+        }
+        for (j, (r, s)) in slack_rows.iter().enumerate() {
+            self.put(*r, n + j, *s);
+            self.put(rows + j, n + j, -1.0);
+            q.push(weight);
+        }
+        (n + slack_rows.len(), rows + slack_rows.len())
+    }
+}
+
+/// The Hessian pattern: the upper triangle of each 5x5 stage block, the coupling of
+/// `(x_k, u_k)` with `x_{k+1}` and the `x_M` block (dynamics penalty); identity values.
+fn hessian_pattern(lay: &Layout) -> (Pattern, Vec<f64>) {
+    let mut p = Pattern::default();
+    let mut vals = Vec::new();
+    for k in 0..lay.m {
+        for j in 0..5 {
+            for i in 0..=j {
+                p.push(lay.x(k) + i, lay.x(k) + j);
+                vals.push(if i == j { 1.0 } else { 0.0 });
+            }
+        }
+        for j in 0..3 {
+            for i in 0..5 {
+                p.push(lay.x(k) + i, lay.x(k + 1) + j);
+                vals.push(0.0);
+            }
+        }
+    }
+    for j in 0..3 {
+        for i in 0..=j {
+            p.push(lay.x(lay.m) + i, lay.x(lay.m) + j);
+            vals.push(if i == j { 1.0 } else { 0.0 });
+        }
+    }
+    (p, vals)
 }

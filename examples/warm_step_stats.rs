@@ -6,6 +6,7 @@
 //!
 //! `cargo run --release --example warm_step_stats -- 1 5` (horizons; default 1 and 5).
 //! `--no-prediction` starts every warm SQP from the plain shifted candidate instead.
+//! `--real-time` runs the certified real-time mode (one QP per warm step).
 //! `--noise SIGMA` adds seeded Gaussian noise of standard deviation SIGMA (m and rad) to the
 //! state after every step (`x_{k+1} = f(x_k, u_k) + w_k`), as a real robot's measurements are;
 //! a state pushed outside C is put back onto C (the estimator's job), so every step is warm.
@@ -21,6 +22,7 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
 fn main() -> Result<(), tmpc::Error> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let prediction = !args.iter().any(|a| a == "--no-prediction");
+    let real_time = args.iter().any(|a| a == "--real-time");
     let noise: f64 = args
         .iter()
         .position(|a| a == "--noise")
@@ -41,7 +43,9 @@ fn main() -> Result<(), tmpc::Error> {
         State::new(-1.5, -1.5, PI),
         State::new(1.5, -1.5, 0.0),
     ];
-    println!("warm_start_prediction = {prediction}, noise sigma = {noise:e}");
+    println!(
+        "warm_start_prediction = {prediction}, real_time = {real_time}, noise sigma = {noise:e}"
+    );
     // a seeded standard normal (SplitMix64 and Box-Muller)
     let mut seed: u64 = 0x5eed;
     let mut normal = move || {
@@ -56,22 +60,36 @@ fn main() -> Result<(), tmpc::Error> {
         (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos()
     };
     println!(
-        "   N  steps  median µs   p90 µs   p99 µs   max µs  SQP it/step  IPM it/QP  fallbacks"
+        "   N  steps  median µs   p90 µs   p99 µs   max µs  SQP it/step  IPM it/QP  fallbacks  closed-loop cost  (25) fails"
     );
     for n in horizons {
         let settings = ControllerSettings {
             warm_start_prediction: prediction,
+            real_time,
             ..ControllerSettings::default()
         };
         let mut ctrl = Controller::new(OcpSpec::paper(n), settings)?;
         let mut times = Vec::new();
         let (mut sqp_its, mut qp_its, mut fallbacks) = (0usize, 0usize, 0usize);
-        for _ in 0..5 {
+        // sum of l(x_k, u_k) over the loops (one repetition), and steps where (25) fails
+        let (mut loop_cost, mut decrease_fails) = (0.0_f64, 0usize);
+        for rep in 0..5 {
             for x0 in starts {
                 ctrl.reset();
                 let mut x = x0;
+                let mut prev: Option<(f64, f64)> = None;
                 for k in 0..60 {
                     let r = ctrl.step_report(&x)?;
+                    if let Some((v, l)) = prev {
+                        if r.value > v - l + 1e-9 * v.max(1.0) && noise == 0.0 {
+                            decrease_fails += 1;
+                        }
+                    }
+                    let l = ctrl.ocp().cost().l(&x, &r.input);
+                    prev = Some((r.value, l));
+                    if rep == 0 {
+                        loop_cost += l;
+                    }
                     if k > 0 {
                         times.push(r.solve_time.as_secs_f64() * 1e6);
                         sqp_its += r.sqp.iterations;
@@ -92,14 +110,16 @@ fn main() -> Result<(), tmpc::Error> {
         times.sort_by(f64::total_cmp);
         let steps = times.len();
         println!(
-            "{n:>4} {steps:>6} {:>10.0} {:>8.0} {:>8.0} {:>8.0} {:>12.2} {:>10.1} {:>10}",
+            "{n:>4} {steps:>6} {:>10.0} {:>8.0} {:>8.0} {:>8.0} {:>12.2} {:>10.1} {:>10} {:>17.6} {:>12}",
             percentile(&times, 0.5),
             percentile(&times, 0.9),
             percentile(&times, 0.99),
             times[steps - 1],
             sqp_its as f64 / steps as f64,
             qp_its as f64 / sqp_its.max(1) as f64,
-            fallbacks
+            fallbacks,
+            loop_cost,
+            decrease_fails
         );
     }
     Ok(())

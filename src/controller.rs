@@ -101,6 +101,13 @@ pub struct ControllerSettings {
     /// SQP iteration cap of a warm step (the cold multistart uses `sqp.max_iterations`). A warm
     /// step that needs more is cut short: the certified candidate covers it.
     pub warm_max_iterations: usize,
+    /// Certified real-time mode (default false): a warm step solves one QP, puts the terminal
+    /// state of the result on x* by a minimum-norm Gauss–Newton correction of the four terminal
+    /// inputs ([`REAL_TIME_CORRECTIONS`] steps at most), and applies it only when it passes the
+    /// acceptance test of every step (admissible, terminal equality to `accept_tolerance`, no
+    /// costlier than the certified candidate); otherwise the candidate. (25) and every
+    /// constraint are kept; the value is not the optimum.
+    pub real_time: bool,
     /// Predicted warm start: a nominal step starts the SQP from the shifted candidate plus the
     /// correction the previous step's SQP made to its own candidate (inputs, states and
     /// multipliers), instead of from the candidate itself. Along smooth closed loops that
@@ -126,6 +133,7 @@ impl Default for ControllerSettings {
             multistart_iterations: 15,
             multistart_threads: 1,
             warm_start_prediction: true,
+            real_time: false,
         }
     }
 }
@@ -231,6 +239,10 @@ impl ControllerSettings {
 /// many threads as the machine runs in parallel (`std::thread::available_parallelism`): more
 /// would only cost memory (one SQP workspace each); the solution does not depend on it.
 pub const MAX_MULTISTART_THREADS: usize = 64;
+
+/// Gauss–Newton steps of the terminal correction of the real-time mode
+/// ([`ControllerSettings::real_time`]).
+pub const REAL_TIME_CORRECTIONS: usize = 3;
 
 /// Largest [`ControllerSettings::accept_tolerance`]: an applied plan ends within this max-norm
 /// distance of x* (beyond it the terminal equality (15c) would mean little).
@@ -342,6 +354,8 @@ pub struct Controller {
     corr_u: Vec<Input>,
     corr_x: Vec<State>,
     have_corr: bool,
+    /// The result of a warm step's SQP (terminal-corrected in real-time mode).
+    result_u: Vec<Input>,
     /// Reused buffer of the Lemma 2 maneuvers of a warm step.
     maneuver_buf: Vec<Maneuver>,
     /// Predicted warm start (candidate plus the last correction); scratch for guesses (24).
@@ -380,6 +394,7 @@ impl Controller {
             corr_x: vec![State::zeros(); m + 1],
             have_corr: false,
             maneuver_buf: Vec::with_capacity(MAX_MANEUVERS),
+            result_u: vec![Input::zeros(); m],
             guess_u: vec![Input::zeros(); m],
             guess_x: vec![State::zeros(); m + 1],
             last: None,
@@ -996,7 +1011,11 @@ impl Controller {
     /// the previous plan shifted with the split of Theorem 6, rolled out from the measured state,
     /// with the previous solve's multipliers shifted.
     fn warm_solve(&mut self, xs: &State, nominal: bool) -> SqpReport {
-        let cap = self.settings.warm_max_iterations;
+        let cap = if self.settings.real_time {
+            1
+        } else {
+            self.settings.warm_max_iterations
+        };
         if nominal {
             let predict = self.settings.warm_start_prediction && self.have_corr;
             self.guess_u.copy_from_slice(&self.cand_u);
@@ -1037,23 +1056,38 @@ impl Controller {
         cand: &SequenceEval,
         rep: SqpReport,
     ) -> StepReport {
-        let e = self
-            .ocp
-            .rollout_eval(xs, self.solver.inputs(), &mut self.trial_x);
+        // the result: the SQP's inputs, in real-time mode with the terminal correction
+        self.result_u.copy_from_slice(self.solver.inputs());
+        let corrected = self.settings.real_time
+            && rep.status != SqpStatus::Converged
+            && self.ocp.correct_terminal(
+                xs,
+                &mut self.result_u,
+                &mut self.trial_x,
+                REAL_TIME_CORRECTIONS,
+            );
+        let e = self.ocp.rollout_eval(xs, &self.result_u, &mut self.trial_x);
+        let acceptable = rep.status == SqpStatus::Converged || corrected;
         let use_sqp = admissible(&e, self.settings.accept_tolerance)
-            && (e.cost < cand.cost || (rep.status == SqpStatus::Converged && e.cost <= cand.cost));
+            && (e.cost < cand.cost || (acceptable && e.cost <= cand.cost));
         // the correction of this step predicts the next one (only from a converged nominal solve)
-        self.have_corr = nominal && use_sqp && rep.status == SqpStatus::Converged;
+        // (in real-time mode also from a corrected one-QP result, with its rollout as the states)
+        self.have_corr = nominal && use_sqp && acceptable;
         if self.have_corr {
             for k in 0..self.cand_u.len() {
-                self.corr_u[k] = self.solver.inputs()[k] - self.cand_u[k];
+                self.corr_u[k] = self.result_u[k] - self.cand_u[k];
             }
-            for k in 0..self.cand_x.len() {
-                self.corr_x[k] = self.solver.states()[k] - self.cand_x[k];
+            let states = if corrected {
+                &self.trial_x[..]
+            } else {
+                self.solver.states()
+            };
+            for ((c, s), x) in self.corr_x.iter_mut().zip(states).zip(&self.cand_x) {
+                *c = s - x;
             }
         }
         let (path, value, viol) = if use_sqp {
-            self.plan_u.copy_from_slice(self.solver.inputs());
+            self.plan_u.copy_from_slice(&self.result_u);
             self.plan_x.copy_from_slice(&self.trial_x);
             (StepPath::Sqp, e.cost, e.max_violation)
         } else {

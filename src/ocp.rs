@@ -358,6 +358,60 @@ impl Ocp {
         Ok(())
     }
 
+    /// Put the rollout's last state on `x*`: Gauss–Newton steps of minimum norm on the inputs of
+    /// the four terminal steps, `du = J^T (J J^T)^{-1} (x* - x_{N+4})` with `J` the 3x8 Jacobian
+    /// of `x_{N+4}` with respect to `u_N .. u_{N+3}` (the product of the step Jacobians of (6)),
+    /// until `|x_{N+4} - x*|∞ <= 1e-13 max(1, |x*|∞)` or `iterations` steps. `states` receives
+    /// the rollout of the corrected `inputs`. Returns whether the tolerance was reached; the
+    /// corrected sequence still has to pass the admissibility test (the correction may leave
+    /// the sets). Without allocation (hot path of the real-time mode).
+    pub(crate) fn correct_terminal(
+        &self,
+        x0: &State,
+        inputs: &mut [Input],
+        states: &mut [State],
+        iterations: usize,
+    ) -> bool {
+        let m = inputs.len();
+        let n = self.spec.horizon;
+        let target = self.spec.target;
+        let tol = 1e-13 * target.amax().max(1.0);
+        for it in 0..=iterations {
+            states[0] = *x0;
+            for k in 0..m {
+                states[k + 1] = self.model.f(&states[k], &inputs[k]);
+            }
+            let r = target - states[m];
+            if r.amax() <= tol {
+                return true;
+            }
+            if it == iterations || !r.iter().all(|v| v.is_finite()) {
+                return false;
+            }
+            // J = [Phi_{M,N+1} B_N, ..., Phi_{M,M} B_{M-1}], from the last step backwards
+            let mut jac = nalgebra::SMatrix::<f64, 3, 8>::zeros();
+            let mut phi = Matrix3::identity();
+            for k in (n..m).rev() {
+                let (_, a, b) = self.model.f_jacobians(&states[k], &inputs[k]);
+                let block = phi * b;
+                jac.fixed_view_mut::<3, 2>(0, 2 * (k - n)).copy_from(&block);
+                phi *= a;
+            }
+            let jjt = jac * jac.transpose();
+            let Some(inv) = jjt.try_inverse() else {
+                return false;
+            };
+            let du = jac.transpose() * (inv * r);
+            if !du.iter().all(|v| v.is_finite()) {
+                return false;
+            }
+            for k in n..m {
+                inputs[k] += Input::new(du[2 * (k - n)], du[2 * (k - n) + 1]);
+            }
+        }
+        false
+    }
+
     /// Like [`Ocp::evaluate_into`], allocating the states.
     ///
     /// # Errors

@@ -34,8 +34,12 @@ fn warm_steps_do_not_allocate() {
 }
 
 fn warm_nominal_step_does_not_allocate() {
-    for n in [1usize, 5] {
-        let mut c = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+    for (n, real_time) in [(1usize, false), (5, false), (1, true), (5, true)] {
+        let settings = ControllerSettings {
+            real_time,
+            ..ControllerSettings::default()
+        };
+        let mut c = Controller::new(OcpSpec::paper(n), settings).unwrap();
         let mut x = State::new(-1.5, 1.5, std::f64::consts::FRAC_PI_2);
         // cold step, then two warm steps (the second QP solver may be built lazily)
         for _ in 0..3 {
@@ -55,10 +59,10 @@ fn warm_nominal_step_does_not_allocate() {
         }
         assert!(
             counted.iter().all(|&(a, _)| a == 0),
-            "N={n}: (allocations, QP solves) per warm step {counted:?}"
+            "N={n} real_time={real_time}: (allocations, QP solves) per warm step {counted:?}"
         );
         // the steps did solve QPs (the count is not vacuous)
-        assert!(counted.iter().map(|&(_, q)| q).sum::<usize>() >= 10);
+        assert!(counted.iter().map(|&(_, q)| q).sum::<usize>() >= 5);
     }
 }
 

@@ -394,3 +394,41 @@ fn multistart_threads_do_not_change_the_solution() {
         }
     }
 }
+
+/// The certified real-time mode (one QP per warm step, terminal-corrected, certified): every
+/// input admissible, the loops converge, (25) holds at every step, and the closed-loop cost is
+/// within 0.5 % of the converged controller's.
+#[test]
+fn real_time_mode_is_certified_and_close_to_the_converged_controller() {
+    for n in [1usize, 5] {
+        let rt = ControllerSettings {
+            real_time: true,
+            ..Default::default()
+        };
+        let mut c = Controller::new(OcpSpec::paper(n), rt).unwrap();
+        let mut full = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+        for x0 in paper_starts() {
+            let cl = check_loop(&mut c, &x0, 60, 1e-3);
+            for (k, m) in cl.decrease_margins.iter().enumerate() {
+                assert!(
+                    *m >= -1e-9 * cl.values[k].max(1.0),
+                    "N={n} x0={x0:?}: (25) fails at k={k}: margin {m}"
+                );
+            }
+            let reference = check_loop(&mut full, &x0, 60, 1e-3);
+            let (a, b): (f64, f64) = (
+                cl.stage_costs.iter().sum(),
+                reference.stage_costs.iter().sum(),
+            );
+            assert!(
+                (a - b).abs() <= 5e-3 * b,
+                "N={n} x0={x0:?}: real-time cost {a}, converged {b}"
+            );
+            // at most one QP per warm step
+            assert!(cl.paths[1..].iter().all(|p| *p != StepPath::Cold));
+        }
+        // the SQP of a warm step solved at most one QP (plus an elastic one if it failed)
+        let r = c.step_report(&paper_starts()[0]).unwrap();
+        assert!(r.sqp.iterations <= 1 || r.path == StepPath::Cold);
+    }
+}

@@ -862,3 +862,17 @@ def test_the_named_setups_are_the_papers_and_the_pentagon() -> None:
     assert ctrl.constants()["beta_min"] == pytest.approx(284.5, abs=0.1)
     with pytest.raises(tmpc.TmpcError, match="name"):
         tmpc.setup("hexagon")
+
+
+def test_real_time_keyword() -> None:
+    """``real_time=True``: one QP per warm step, certified; the loop converges and keeps (25),
+    and the setting survives a pickle round trip."""
+    import pickle
+
+    ctrl = controller(5, real_time=True)
+    assert ctrl.real_time is True
+    cl = tmpc.simulate(ctrl, STARTS[2], steps=60)
+    assert np.linalg.norm(cl.x[-1] - TARGET) <= 1e-3
+    assert np.all(cl.decrease_margin >= -1e-9 * np.maximum(1.0, cl.value[:-1]))
+    assert pickle.loads(pickle.dumps(ctrl)).real_time is True
+    assert controller(1).real_time is False

@@ -259,6 +259,7 @@ class Controller:
         state_tolerance: float = 1e-06,
         nominal_tolerance: float = 1e-08,
         accept_tolerance: float = 1e-07,
+        real_time: bool = False,
     ) -> Controller: ...
     @property
     def horizon(self) -> int: ...
@@ -286,6 +287,9 @@ class Controller:
     def kkt_tolerance(self) -> float: ...
     @property
     def multistart_threads(self) -> int: ...
+    @property
+    def real_time(self) -> bool:
+        """Certified real-time mode: one QP per warm step, terminal-corrected, certified."""
     @property
     def qp_failure_period(self) -> int: ...
     @property

@@ -167,11 +167,13 @@ impl PyController {
         qp_failure_period = BigInt(Ok(0)),
         state_tolerance = ControllerSettings::default().state_tolerance,
         nominal_tolerance = ControllerSettings::default().nominal_tolerance,
-        accept_tolerance = ControllerSettings::default().accept_tolerance
+        accept_tolerance = ControllerSettings::default().accept_tolerance,
+        real_time = false
     ), text_signature = "(robot, workspace, target, dt, horizon, eta, Q, R, beta, *, \
         normalize_heading=True, max_iterations=100, kkt_tolerance=1e-08, time_budget=None, \
         hessian='exact_augmented', multistart_threads=1, qp_failure_period=0, \
-        state_tolerance=1e-06, nominal_tolerance=1e-08, accept_tolerance=1e-07)")]
+        state_tolerance=1e-06, nominal_tolerance=1e-08, accept_tolerance=1e-07, \
+        real_time=False)")]
     fn new(
         robot: PyRef<'_, PyRobot>,
         workspace: PyRef<'_, PyWorkspace>,
@@ -192,6 +194,7 @@ impl PyController {
         state_tolerance: f64,
         nominal_tolerance: f64,
         accept_tolerance: f64,
+        real_time: bool,
     ) -> PyResult<Self> {
         let target = state_arg(target, "target")?;
         let q = matrix_arg::<3, 3>(Q, "Q")?;
@@ -231,6 +234,7 @@ impl PyController {
             state_tolerance,
             nominal_tolerance,
             accept_tolerance,
+            real_time,
             ..ControllerSettings::default()
         };
         settings.sqp.max_iterations = max_iterations;
@@ -334,6 +338,12 @@ impl PyController {
     fn multistart_threads(&self) -> usize {
         self.settings.multistart_threads
     }
+    /// Certified real-time mode: one QP per warm step, terminal-corrected, applied only when it
+    /// passes the acceptance test (else the certified candidate).
+    #[getter]
+    fn real_time(&self) -> bool {
+        self.settings.real_time
+    }
     /// Fault injection: every ``qp_failure_period``-th QP of a solve is reported as failed
     /// (0: never).
     #[getter]
@@ -397,6 +407,7 @@ impl PyController {
             self.settings.sqp.faults.qp_failure_period,
         )?;
         kw.set_item("state_tolerance", self.settings.state_tolerance)?;
+        kw.set_item("real_time", self.settings.real_time)?;
         kw.set_item("nominal_tolerance", self.settings.nominal_tolerance)?;
         kw.set_item("accept_tolerance", self.settings.accept_tolerance)?;
         let state = PyDict::new(py);

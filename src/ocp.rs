@@ -423,3 +423,48 @@ impl Ocp {
         Ok((e, states))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::maneuver::{guess_24_unchecked, maneuvers};
+
+    /// The terminal correction of the real-time mode puts the rollout's last state on x* (checked
+    /// by an independent rollout), from terminal inputs disturbed by up to 1e-2.
+    #[test]
+    fn terminal_correction_reaches_the_target() {
+        let ocp = Ocp::new(OcpSpec::paper(3)).unwrap();
+        let mut reached = 0;
+        for (i, x0) in [
+            State::new(-1.5, 1.5, 1.0),
+            State::new(1.5, -1.5, 0.0),
+            State::new(0.3, -0.7, -2.5),
+        ]
+        .iter()
+        .enumerate()
+        {
+            let ms = maneuvers(
+                x0,
+                ocp.target(),
+                ocp.model().dt(),
+                ocp.turn_rate_set(),
+                ocp.workspace(),
+            )
+            .unwrap();
+            for (j, m) in ms.iter().enumerate() {
+                let mut u = guess_24_unchecked(3, m);
+                for (k, v) in u.iter_mut().enumerate().skip(3) {
+                    let s = ((i * 7 + j * 3 + k) % 5) as f64 - 2.0;
+                    *v += Input::new(2e-3 * s, 5e-3 * s);
+                }
+                let mut xs = vec![State::zeros(); u.len() + 1];
+                if ocp.correct_terminal(x0, &mut u, &mut xs, 3) {
+                    let roll = ocp.model().rollout(x0, &u);
+                    assert!((roll[u.len()] - ocp.target()).amax() <= 1e-12);
+                    reached += 1;
+                }
+            }
+        }
+        assert!(reached >= 10, "reached the target {reached} times");
+    }
+}

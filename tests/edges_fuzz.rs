@@ -30,13 +30,8 @@ const FUZZ_STEPS: usize = 40;
 /// Steps of the deterministic reproducers (as in the issue).
 const STEPS: usize = 80;
 
-/// Cases per property: `TMPC_FUZZ_CASES` (default 64).
-fn cases() -> u32 {
-    std::env::var("TMPC_FUZZ_CASES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(64)
-}
+mod common;
+use common::fuzz_cases as cases;
 
 fn config(divisor: u32) -> ProptestConfig {
     ProptestConfig {

@@ -17,13 +17,8 @@ use tmpc::{
     StageCost, StageKind, State, TurnRateSet, Workspace, MAX_HORIZON,
 };
 
-/// Cases per property: `TMPC_FUZZ_CASES` (default 64).
-fn cases() -> u32 {
-    std::env::var("TMPC_FUZZ_CASES")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(64)
-}
+mod common;
+use common::fuzz_cases as cases;
 
 fn config(divisor: u32) -> ProptestConfig {
     ProptestConfig {

@@ -38,3 +38,11 @@ pub fn workspaces(flat_height: f64) -> Vec<Workspace> {
         Workspace::polygon(&hexagon).unwrap(),
     ]
 }
+
+/// Cases per proptest property: `TMPC_FUZZ_CASES` (default 64, so CI is short).
+pub fn fuzz_cases() -> u32 {
+    std::env::var("TMPC_FUZZ_CASES")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(64)
+}

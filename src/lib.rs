@@ -62,4 +62,4 @@ pub use sqp::{
     FaultInjection, HessianMode, SqpReport, SqpSettings, SqpSolver, SqpStatus, WarmMultipliers,
     MAX_ITERATIONS, SCREEN_MARGIN,
 };
-pub use theory::{constants, Constants};
+pub use theory::{auto_beta, constants, Constants, AUTO_BETA_FACTOR};

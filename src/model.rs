@@ -21,13 +21,30 @@ pub type Input = Vector2<f64>;
 /// is then below 1e-14 relative.
 const SINC_SERIES_BELOW: f64 = 0.5;
 
-/// Differential-drive robot: wheel diameter `d`, track width `b` and wheel-speed limit
-/// `omega_max` (rad/s), as in (2) and (4).
+/// Differential-drive robot: wheel diameter `d` (m), track width `b` (m) and wheel-speed limit
+/// `omega_max` (rad/s), as in (2) and (4), and a footprint radius (m).
+///
+/// The state `x = (x1, x2, x3)` is the pose of the *reference point*, the midpoint of the wheel
+/// axle: `x1`, `x2` in metres, the heading `x3` in radians from the x1 axis, counter-clockwise.
+/// The input `u = (u1, u2)` is the forward speed of the reference point (m/s) and the turn rate
+/// (rad/s); the wheel speeds (2) are in rad/s.
+///
+/// **Footprint.** [`Robot::with_radius`] gives the robot a body: the closed disk of that radius
+/// around the reference point, which must stay inside the workspace C at the samples and
+/// between them. For a convex C, the disk lies in C exactly when its centre lies in the
+/// Minkowski difference `C ⊖ disk` ([`crate::Workspace::shrink`]): C is the intersection of
+/// the half-planes `a_i . p <= b_i` (unit `a_i`), and a disk of radius `rho` around `p` lies in
+/// one of them iff `a_i . p + rho <= b_i`. So OCP (18) constrains the reference point to the
+/// convex polygon `C ⊖ disk` instead of C, and everything the paper proves for a convex
+/// polygonal C (Lemma 1's triangle through g of (12) is contained in any convex set holding its
+/// three corners, Lemma 2, Theorem 6) holds for `C ⊖ disk`, hence for the disk in C. Radius 0
+/// (the default of [`Robot::new`]) is the paper's point robot.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Robot {
     wheel_diameter: f64,
     track_width: f64,
     omega_max: f64,
+    radius: f64,
 }
 
 /// Smallest top speed (m/s) and top turn rate (rad/s) of a [`Robot`].
@@ -79,7 +96,40 @@ impl Robot {
             wheel_diameter,
             track_width,
             omega_max,
+            radius: 0.0,
         })
+    }
+
+    /// The same robot with footprint radius `radius` (m): a disk around the reference point
+    /// (the midpoint of the wheel axle) that must stay inside the workspace C (see [`Robot`]).
+    ///
+    /// # Errors
+    /// `radius` not finite or negative (named `"radius"`). A radius that leaves no room in a
+    /// given workspace is rejected where the workspace is known ([`crate::Ocp::new`]).
+    ///
+    /// # Example
+    /// ```
+    /// let robot = tmpc::Robot::new(0.15, 0.3, 8.0)?.with_radius(0.25)?;
+    /// assert_eq!(robot.radius(), 0.25);
+    /// # Ok::<(), tmpc::Error>(())
+    /// ```
+    pub fn with_radius(self, radius: f64) -> Result<Self> {
+        crate::error::check_finite("radius", radius)?;
+        if radius < 0.0 {
+            return Err(Error::InvalidArgument {
+                name: "radius",
+                reason: format!("must be >= 0 (metres), got {radius}"),
+            });
+        }
+        // -0.0 is stored as 0.0
+        let radius = if radius == 0.0 { 0.0 } else { radius };
+        Ok(Self { radius, ..self })
+    }
+
+    /// Footprint radius (m): the disk of this radius around the reference point must stay in
+    /// C (0 for [`Robot::new`]).
+    pub fn radius(&self) -> f64 {
+        self.radius
     }
 
     /// Wheel diameter `d` (m).

@@ -24,15 +24,44 @@ pub const MAX_TARGET_HEADING: f64 = 1e6;
 pub const MAX_STAGE_COST: f64 = 1e100;
 
 /// Everything that defines OCP (18).
+///
+/// Units: lengths in metres, angles in radians, times in seconds; the state is
+/// `(x1, x2, x3)` = position of the reference point (midpoint of the wheel axle) and heading
+/// from the x1 axis (counter-clockwise), the input `(u1, u2)` = forward speed (m/s) and turn rate
+/// (rad/s).
+///
+/// **Which set is which.** `workspace` is C, the room: the robot's footprint disk (radius
+/// [`Robot::radius`]) must stay inside it. [`Ocp::workspace`] is the set (18) actually
+/// constrains the reference point (and g of (12)) to: `C ⊖ disk` ([`Workspace::shrink`] by the
+/// radius), which is C itself, bit for bit, for radius 0.
+///
+/// **Choosing the parameters** (docs/guide.md has a worked example):
+/// - `dt`: the control period of the robot's loop (typically 0.05 to 0.5 s). Each step of (18)
+///   spans `dt`; the terminal maneuver turns at most `eta pi / dt`.
+/// - `horizon` `N`: 1 to 10 is the intended range (the paper's point: very short horizons
+///   work). Longer horizons give cheaper closed loops, at a solve time that grows with `N`.
+/// - `eta ∈ [0.5, 1)`: D of (11) bounds the turn rate of the four terminal steps by
+///   `eta pi / dt` (Lemma 2 needs `eta >= 0.5`, Lemma 1 `eta < 1`). A larger `eta` lets the
+///   terminal maneuver turn faster (more room for the split of the turn between its steps),
+///   a smaller one keeps its arcs flatter; 0.6 to 0.75 is a good start.
+/// - `q` (`Q`, 3x3 SPD): weight of the pose error `x - x*` in the stage cost (5); its heading
+///   entry trades heading against position errors (m² vs rad²).
+/// - `r` (`R`, 2x2 SPD): weight of the input (speed in (m/s)², turn rate in (rad/s)²); larger
+///   values give slower, smoother motion.
+/// - `beta > 0`: the extra weight of the inputs of the four terminal steps (`l_phi`). Theorem 6
+///   (the value decrease (25), hence convergence) is proven for `beta >= q/r` of (21)
+///   ([`crate::auto_beta`] gives `1.01 q/r`); smaller values (the paper uses 10) often work
+///   and are checked along every simulated loop, but carry no proof.
 #[derive(Debug, Clone, PartialEq)]
 pub struct OcpSpec {
-    /// The robot (wheel diameter, track width, wheel-speed limit).
+    /// The robot (wheel diameter, track width, wheel-speed limit, footprint radius).
     pub robot: Robot,
-    /// The workspace C.
+    /// The workspace C (the room; the footprint disk must stay in it).
     pub workspace: Workspace,
-    /// Target `x*` (must lie in X).
+    /// Target `x*` (m, m, rad): its position must lie in `C ⊖ disk` (the footprint disk at the
+    /// target inside C), up to [`TARGET_TOL`].
     pub target: State,
-    /// Sampling period `dt > 0`.
+    /// Sampling period `dt > 0` (s).
     pub dt: f64,
     /// Prediction horizon `N >= 1` (the OCP has `N + 4` steps).
     pub horizon: usize,
@@ -60,6 +89,16 @@ impl OcpSpec {
             r: Matrix2::from_diagonal(&Vector2::new(1.5, 0.5)),
             beta: 10.0,
         }
+    }
+
+    /// The same specification with `beta` replaced by [`crate::auto_beta`] (`1.01 q/r`, which
+    /// Theorem 6 covers).
+    ///
+    /// # Errors
+    /// As [`crate::auto_beta`].
+    pub fn with_auto_beta(self) -> Result<Self> {
+        let beta = crate::theory::auto_beta(&self)?;
+        Ok(Self { beta, ..self })
     }
 
     /// The second setup of the studies (not from the paper; the peer comparison and the
@@ -90,10 +129,33 @@ impl OcpSpec {
     }
 }
 
+/// `C ⊖ disk(robot.radius)` (C itself for radius 0), with a too large radius named `"radius"`.
+pub(crate) fn reference_workspace(robot: &Robot, c: &Workspace) -> Result<Workspace> {
+    c.shrink(robot.radius()).map_err(|e| match e {
+        Error::InvalidArgument { reason, .. } => Error::InvalidArgument {
+            name: "radius",
+            reason: format!("the robot's footprint does not fit in the workspace: {reason}"),
+        },
+        other => other,
+    })
+}
+
+/// The name of [`Ocp::workspace`] in errors.
+fn reference_set_name(robot: &Robot) -> &'static str {
+    if robot.radius() > 0.0 {
+        "C ⊖ disk, the workspace C shrunk by the robot's footprint radius (the disk around the \
+         position would leave C)"
+    } else {
+        "the workspace C"
+    }
+}
+
 /// A validated OCP (18) with its sets and costs.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Ocp {
     spec: OcpSpec,
+    /// `C ⊖ disk(robot.radius)`: the set (18) constrains the reference point to.
+    reference: Workspace,
     model: Discretization,
     u_set: InputSet,
     d_set: TurnRateSet,
@@ -146,8 +208,13 @@ impl Ocp {
         let d_set = TurnRateSet::new(spec.eta, spec.dt)?;
         let e_set = HeadingSet::new(spec.target[2])?;
         let cost = StageCost::new(spec.q, spec.r, spec.dt, spec.beta, spec.target)?;
-        spec.workspace
-            .check_point("target", &spec.target.xy(), TARGET_TOL)?;
+        let reference = reference_workspace(&spec.robot, &spec.workspace)?;
+        reference.check_point_in(
+            "target",
+            &spec.target.xy(),
+            TARGET_TOL,
+            reference_set_name(&spec.robot),
+        )?;
         // Overflow guard: a bound on l_phi over X∩E and over the inputs a Lemma 2 maneuver can
         // use (drives up to diam/dt, turns up to eta pi/dt) must be representable.
         let diam = spec
@@ -178,6 +245,7 @@ impl Ocp {
         }
         Ok(Self {
             u_set: InputSet::new(&spec.robot),
+            reference,
             spec,
             model,
             d_set,
@@ -214,9 +282,24 @@ impl Ocp {
     pub fn heading_set(&self) -> &HeadingSet {
         &self.e_set
     }
-    /// The workspace C.
+    /// The workspace of the reference point, `C ⊖ disk`: C shrunk by the robot's footprint
+    /// radius ([`Workspace::shrink`]), the set that X of (3) and the constraints `g ∈ C` of (18)
+    /// use (so Lemma 1, Lemma 2 and Theorem 6 apply to it as to any convex polygon). Equal to C,
+    /// bit for bit, for radius 0. The room C itself is `spec().workspace`.
     pub fn workspace(&self) -> &Workspace {
-        &self.spec.workspace
+        &self.reference
+    }
+
+    /// Check that a position lies in [`Ocp::workspace`] to `tol`, naming the set by what it is
+    /// (C, or C shrunk by the footprint radius).
+    pub(crate) fn check_position(
+        &self,
+        name: &'static str,
+        p: &Vector2<f64>,
+        tol: f64,
+    ) -> Result<()> {
+        self.reference
+            .check_point_in(name, p, tol, reference_set_name(&self.spec.robot))
     }
     /// The stage costs.
     pub fn cost(&self) -> &StageCost {
@@ -241,7 +324,7 @@ impl Ocp {
     /// [`Error::InvalidArgument`] for NaN/inf, [`Error::OutsideSet`] otherwise.
     pub fn check_start(&self, name: &'static str, x: &State, tol: f64) -> Result<()> {
         check_all_finite(name, x.as_slice())?;
-        self.workspace().check_point(name, &x.xy(), tol)?;
+        self.check_position(name, &x.xy(), tol)?;
         if !self.e_set.contains(x, tol) {
             return Err(Error::OutsideSet {
                 name,

@@ -305,6 +305,134 @@ impl Workspace {
         })
     }
 
+    /// The Minkowski difference `C ⊖ B(distance) = {p : p + B(distance) ⊂ C}` of this convex
+    /// polygon C with the closed disk of radius `distance` (m): the positions where a disk of
+    /// that radius fits in C. For the half-plane form `a_i . p <= b_i` with unit `a_i`, a disk
+    /// around `p` lies in half-plane `i` iff `a_i . p <= b_i - distance`, so
+    /// `C ⊖ B = {p : a_i . p <= b_i - distance for all i}`: the same normals with the offsets
+    /// moved in, exactly. Sides that this makes redundant (their edge shrinks to nothing) are
+    /// removed and the vertices are the intersections of consecutive remaining sides; the result
+    /// is again a convex polygon (counter-clockwise), with the normals of C (bit for bit) and
+    /// offsets `b_i - distance`. `distance = 0` returns C itself (equal bit for bit).
+    ///
+    /// A side counts as redundant when the vertex of its two neighbours lies inside it or
+    /// beyond it by at most `1e-12 max(1, |coordinates|)` m (relative geometry tolerance):
+    /// dropping it enlarges the set by at most that distance.
+    ///
+    /// # Errors
+    /// `distance` not finite or negative, or so large that the result is empty or degenerate (a
+    /// segment or a point: `distance` at or above the inradius of C, up to the relative geometry
+    /// tolerance 1e-12); all named `"distance"`.
+    ///
+    /// # Example
+    /// ```
+    /// use nalgebra::Vector2;
+    /// let c = tmpc::Workspace::rectangle(-2.0, 2.0, -1.0, 1.0)?;
+    /// let s = c.shrink(0.25)?;
+    /// assert_eq!(s.vertices()[0], Vector2::new(-1.75, -0.75));
+    /// assert!(c.shrink(1.0).is_err()); // only a segment is left
+    /// # Ok::<(), tmpc::Error>(())
+    /// ```
+    pub fn shrink(&self, distance: f64) -> Result<Self> {
+        check_finite("distance", distance)?;
+        if distance < 0.0 {
+            return Err(Error::InvalidArgument {
+                name: "distance",
+                reason: format!("must be >= 0 (metres), got {distance}"),
+            });
+        }
+        if distance == 0.0 {
+            return Ok(self.clone());
+        }
+        let too_big = |why: &str| Error::InvalidArgument {
+            name: "distance",
+            reason: format!(
+                "{distance} m leaves no room in the workspace: {why} (the largest disk that \
+                 fits has a radius below this)"
+            ),
+        };
+        let n = self.normals.len();
+        let offsets: Vec<f64> = self.offsets.iter().map(|b| b - distance).collect();
+        let scale = self
+            .vertices
+            .iter()
+            .map(|v| v.amax())
+            .fold(1.0_f64, f64::max);
+        let drop_tol = GEOMETRY_REL_TOL * scale;
+        // The normals of a convex polygon are in strictly increasing angle order, each turn in
+        // (0, pi). Remove side j while the corner of its neighbours i, k lies in half-plane j:
+        // with n_j = alpha n_i + beta n_k (alpha, beta > 0, which holds when the turn from n_i
+        // to n_k is below pi), the wedge of i and k lies in half-plane j, so j is redundant.
+        // Every turn stays below pi, so the loop ends with >= 3 sides.
+        let mut active: Vec<usize> = (0..n).collect();
+        let meet = |i: usize, k: usize| -> Option<Vector2<f64>> {
+            let (n1, n2) = (self.normals[i], self.normals[k]);
+            let det = n1[0] * n2[1] - n1[1] * n2[0];
+            if det <= 0.0 {
+                return None; // turn of pi or more: no corner
+            }
+            Some(Vector2::new(
+                (offsets[i] * n2[1] - n1[1] * offsets[k]) / det,
+                (n1[0] * offsets[k] - offsets[i] * n2[0]) / det,
+            ))
+        };
+        let mut changed = true;
+        while changed && active.len() > 3 {
+            changed = false;
+            let mut j = 0;
+            while j < active.len() && active.len() > 3 {
+                let m = active.len();
+                let (i, jj, k) = (active[(j + m - 1) % m], active[j], active[(j + 1) % m]);
+                match meet(i, k) {
+                    Some(p) if self.normals[jj].dot(&p) - offsets[jj] <= drop_tol => {
+                        active.remove(j);
+                        changed = true;
+                    }
+                    _ => j += 1,
+                }
+            }
+        }
+        // vertex j: the corner of sides active[j - 1] and active[j]; edge j runs from vertex j to
+        // vertex j + 1 along side active[j] and must have positive length in its direction
+        let m = active.len();
+        let mut verts = Vec::with_capacity(m);
+        for j in 0..m {
+            match meet(active[(j + m - 1) % m], active[j]) {
+                Some(p) if p.iter().all(|c| c.is_finite()) => verts.push(p),
+                _ => return Err(too_big("the shrunk sides do not close")),
+            }
+        }
+        for j in 0..m {
+            let nj = self.normals[active[j]];
+            let along = Vector2::new(-nj[1], nj[0]);
+            if (verts[(j + 1) % m] - verts[j]).dot(&along) <= drop_tol {
+                return Err(too_big("the shrunk set is empty, a segment or a point"));
+            }
+        }
+        // belt and braces: every vertex satisfies every shrunk constraint
+        for p in &verts {
+            let worst = self
+                .normals
+                .iter()
+                .zip(&offsets)
+                .map(|(a, b)| a.dot(p) - b)
+                .fold(f64::NEG_INFINITY, f64::max);
+            if worst > drop_tol {
+                return Err(too_big("the shrunk set is empty"));
+            }
+        }
+        // the degeneracy checks of a polygon (coincident or collinear vertices, zero area)
+        Self::polygon(&verts).map_err(|e| match e {
+            Error::InvalidArgument { reason, .. } => too_big(&format!("degenerate ({reason})")),
+            other => other,
+        })?;
+        Ok(Self {
+            normals: active.iter().map(|&i| self.normals[i]).collect(),
+            offsets: active.iter().map(|&i| offsets[i]).collect(),
+            vertices: verts,
+        })
+    }
+
     /// Outward unit normals `a_i`.
     pub fn normals(&self) -> &[Vector2<f64>] {
         &self.normals
@@ -387,13 +515,24 @@ impl Workspace {
 
     /// Check a point for membership, with an error naming the argument.
     pub(crate) fn check_point(&self, name: &'static str, p: &Vector2<f64>, tol: f64) -> Result<()> {
+        self.check_point_in(name, p, tol, "the workspace C")
+    }
+
+    /// [`Workspace::check_point`] with the set named `set` in the error.
+    pub(crate) fn check_point_in(
+        &self,
+        name: &'static str,
+        p: &Vector2<f64>,
+        tol: f64,
+        set: &'static str,
+    ) -> Result<()> {
         let v = self.max_constraint(p);
         if v <= tol {
             Ok(())
         } else {
             Err(Error::OutsideSet {
                 name,
-                set: "the workspace C",
+                set,
                 reason: format!("position ({}, {}) is {v:.3e} outside", p[0], p[1]),
             })
         }

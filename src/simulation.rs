@@ -29,7 +29,10 @@ pub struct ClosedLoop {
     /// Wall time of each step.
     pub solve_times: Vec<Duration>,
     /// Largest continuous-time violation of C, E, U and D along the loop, sampled
-    /// [`DENSE_SAMPLES_PER_STEP`] times per step.
+    /// [`DENSE_SAMPLES_PER_STEP`] times per step. For C it is the footprint's: how far the disk
+    /// of radius [`crate::Robot::radius`] around the sampled reference point reaches out of the
+    /// room C (its distance to every edge of C must be at least the radius); for radius 0,
+    /// how far the point is outside C.
     pub max_violation: f64,
     /// The prediction at `k = 0`: inputs (`N + 4`) and states (`N + 5`).
     pub predicted_inputs: Vec<Input>,
@@ -192,6 +195,21 @@ fn finish_margins(cl: &mut ClosedLoop) {
     }
 }
 
+/// How far the footprint disk of radius `radius` around the reference point `p` reaches out of
+/// the room C (m, 0 when it is inside): `max(0, max_i (radius - dist_i))` with
+/// `dist_i = b_i - a_i . p` the signed distance of `p` to the line of edge `i` of C (positive
+/// inside). For a convex polygon, the disk lies in C iff it lies on the inner side of every
+/// edge line, i.e. iff every `dist_i >= radius`. Computed from C's own half-planes, independent
+/// of the shrunk set the controller works on; for radius 0 it is the violation of C.
+fn footprint_violation(room: &crate::sets::Workspace, radius: f64, p: &State) -> f64 {
+    let q = p.xy();
+    room.normals()
+        .iter()
+        .zip(room.offsets())
+        .map(|(a, b)| radius - (b - a.dot(&q)))
+        .fold(0.0, f64::max)
+}
+
 /// The loop of [`simulate_with`]; on failure, the step and the error.
 fn run_loop(
     ctrl: &mut Controller,
@@ -201,6 +219,10 @@ fn run_loop(
 ) -> std::result::Result<(), (usize, Error)> {
     let robot = ctrl.ocp().spec().robot;
     let dt = ctrl.ocp().model().dt();
+    // the dense check uses the room C and the footprint radius, not the controller's C ⊖ disk
+    let room = ctrl.ocp().spec().workspace.clone();
+    let room = &room;
+    let radius = robot.radius();
     let mut x = cl.states[0];
     for k in 0..=steps {
         if interrupt(k) {
@@ -234,7 +256,9 @@ fn run_loop(
         for i in 0..=DENSE_SAMPLES_PER_STEP {
             let t = dt * i as f64 / DENSE_SAMPLES_PER_STEP as f64;
             let p = xi(t, &xs, &u);
-            v = v.max(ocp.state_violation(&p));
+            v = v
+                .max(footprint_violation(room, radius, &p))
+                .max(ocp.heading_set().violation(&p));
         }
         cl.max_violation = cl.max_violation.max(v);
         let xn = ocp.model().f(&x, &u);

@@ -48,14 +48,17 @@ impl Constants {
 ///
 /// # Arguments
 /// - `robot`: defines U of (4) through `d`, `b`, `ω_max`.
-/// - `workspace`: C; X∩E is `C × [x3* − π, x3* + π]`.
+/// - `workspace`: C; X∩E is `C' × [x3* − π, x3* + π]` with `C' = C ⊖ disk`, C shrunk by the
+///   robot's footprint radius ([`crate::Workspace::shrink`]; `C' = C` for radius 0), the
+///   set the controller works on.
 /// - `target`: `x*`; its position must lie in C (up to [`SET_TOL`]).
 /// - `q`, `r`: the weights `Q` (3x3) and `R` (2x2) of (5), symmetric positive definite.
 ///
 /// # Errors
 /// - [`crate::Error::InvalidArgument`] for non-finite `target`, or `q`/`r` not symmetric
 ///   positive definite (named `"Q"`, `"R"`).
-/// - [`crate::Error::OutsideSet`] if the target position is outside C.
+/// - [`crate::Error::OutsideSet`] if the target position is outside `C'`.
+/// - [`crate::Error::InvalidArgument`] named `"radius"` if the footprint does not fit in C.
 ///
 /// # Example
 /// ```
@@ -82,6 +85,9 @@ pub fn constants(
     check_spd("Q", q)?;
     check_spd("R", r)?;
     let p_star = Vector2::new(target[0], target[1]);
+    // X of (3) for a robot with a footprint: C ⊖ disk (C itself for radius 0)
+    let shrunk = crate::ocp::reference_workspace(robot, workspace)?;
+    let workspace = &shrunk;
     workspace.check_point("target", &p_star, SET_TOL)?;
 
     let r_min = min_on_input_boundary(&InputSet::new(robot), r);
@@ -121,6 +127,40 @@ pub fn constants(
         q_any_target: q_any,
         beta_min_any_target: q_any / r_min,
     })
+}
+
+/// The factor of [`auto_beta`]: `β = AUTO_BETA_FACTOR · q/r`.
+///
+/// Theorem 6 covers every `β ≥ q/r`; the 1% margin keeps `β` above the bound when `q`, `r` are
+/// recomputed in another order or by another implementation (they agree to rounding, ~1e-15
+/// relative), at a cost increase of 1% over the smallest covered value.
+pub const AUTO_BETA_FACTOR: f64 = 1.01;
+
+/// `β = 1.01 q/r` ([`AUTO_BETA_FACTOR`]): a terminal weight that Theorem 6 covers (it needs
+/// `β ≥ q/r` of (21), Lemma 5), 1% above the smallest such value, for the robot (with its
+/// footprint), workspace, target and weights of `spec` (`spec.beta` is ignored).
+///
+/// # Errors
+/// As [`constants`] (target outside `C ⊖ disk`, `Q`/`R` not SPD, a footprint that does not fit).
+///
+/// # Example
+/// ```
+/// let spec = tmpc::OcpSpec::paper(1);
+/// let beta = tmpc::auto_beta(&spec)?;
+/// let k = tmpc::constants(&spec.robot, &spec.workspace, &spec.target, &spec.q, &spec.r)?;
+/// assert_eq!(beta, 1.01 * (k.q / k.r));
+/// assert!(k.beta_satisfies_theorem(beta));
+/// # Ok::<(), tmpc::Error>(())
+/// ```
+pub fn auto_beta(spec: &crate::ocp::OcpSpec) -> Result<f64> {
+    let k = constants(
+        &spec.robot,
+        &spec.workspace,
+        &spec.target,
+        &spec.q,
+        &spec.r,
+    )?;
+    Ok(AUTO_BETA_FACTOR * k.beta_min)
 }
 
 /// (21): `min_{u ∈ ∂U} uᵀ R u`, exactly, edge by edge.

@@ -484,7 +484,9 @@ impl Controller {
             other => other,
         };
         let ws = self.ocp.workspace();
-        self.ocp.check_position(name, &x.xy(), tol).map_err(beyond)?;
+        self.ocp
+            .check_position(name, &x.xy(), tol)
+            .map_err(beyond)?;
         let c = self.ocp.target()[2];
         let mut shift = 0.0;
         // only headings outside E are shifted (a heading exactly at x3* ± pi stays as it is)

@@ -153,13 +153,7 @@ pub const AUTO_BETA_FACTOR: f64 = 1.01;
 /// # Ok::<(), tmpc::Error>(())
 /// ```
 pub fn auto_beta(spec: &crate::ocp::OcpSpec) -> Result<f64> {
-    let k = constants(
-        &spec.robot,
-        &spec.workspace,
-        &spec.target,
-        &spec.q,
-        &spec.r,
-    )?;
+    let k = constants(&spec.robot, &spec.workspace, &spec.target, &spec.q, &spec.r)?;
     Ok(AUTO_BETA_FACTOR * k.beta_min)
 }
 

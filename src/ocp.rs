@@ -41,9 +41,10 @@ pub const MAX_STAGE_COST: f64 = 1e100;
 /// - `horizon` `N`: 1 to 10 is the intended range (the paper's point: very short horizons
 ///   work). Longer horizons give cheaper closed loops, at a solve time that grows with `N`.
 /// - `eta ∈ [0.5, 1)`: D of (11) bounds the turn rate of the four terminal steps by
-///   `eta pi / dt` (Lemma 2 needs `eta >= 0.5`, Lemma 1 `eta < 1`). A larger `eta` lets the
-///   terminal maneuver turn faster (more room for the split of the turn between its steps),
-///   a smaller one keeps its arcs flatter; 0.6 to 0.75 is a good start.
+///   `eta pi / dt`, i.e. `eta pi` rad per step (Lemma 2 needs a quarter turn, `eta >= 0.5`;
+///   Lemma 1 needs `eta < 1`). The point g of (12) lies `(dt u1 / 2) tanc(dt u2 / 2)` ahead,
+///   which grows without bound as `eta` nears 1: a large `eta` makes `g ∈ C` restrictive near
+///   walls. 0.6 to 0.75 is a good start.
 /// - `q` (`Q`, 3x3 SPD): weight of the pose error `x - x*` in the stage cost (5); its heading
 ///   entry trades heading against position errors (m² vs rad²).
 /// - `r` (`R`, 2x2 SPD): weight of the input (speed in (m/s)², turn rate in (rad/s)²); larger

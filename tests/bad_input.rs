@@ -55,6 +55,35 @@ fn rs_robot_rates() {
     invalid(Robot::new(0.1, 1e300, 5.0), "track_width");
 }
 
+fn rs_robot_radius() {
+    let robot = Robot::new(0.1, 0.1, 5.0).unwrap();
+    for bad in [-0.1, f64::NAN, f64::INFINITY] {
+        invalid(robot.with_radius(bad), "radius");
+    }
+}
+
+fn rs_shrink() {
+    for bad in [-0.1, f64::NAN, f64::INFINITY, 2.0, 2.5] {
+        invalid(box2().shrink(bad), "distance");
+    }
+}
+
+fn rs_ocp_footprint() {
+    let mut spec = OcpSpec::paper(1);
+    spec.robot = spec.robot.with_radius(2.0).unwrap();
+    invalid(Ocp::new(spec.clone()), "radius");
+    invalid(
+        constants(&spec.robot, &box2(), &spec.target, &q(), &r()),
+        "radius",
+    );
+    invalid(tmpc::auto_beta(&spec), "radius");
+    spec.robot = spec.robot.with_radius(0.6).unwrap();
+    outside(Ocp::new(spec.clone()), "target");
+    spec.robot = spec.robot.with_radius(0.3).unwrap();
+    let mut c = Controller::new(spec, ControllerSettings::default()).unwrap();
+    outside(c.step(&State::new(1.9, 0.0, 0.0)), "x");
+}
+
 fn rs_sides() {
     let n = tmpc::MAX_SIDES + 1;
     let ring: Vec<Vector2<f64>> = (0..n)
@@ -578,6 +607,9 @@ const CASES: &[Case] = &[
     ("rs-sqp-settings", rs_sqp_settings),
     ("rs-controller-settings", rs_controller_settings),
     ("rs-controller-state", rs_controller_state),
+    ("rs-robot-radius", rs_robot_radius),
+    ("rs-shrink", rs_shrink),
+    ("rs-ocp-footprint", rs_ocp_footprint),
     ("rs-controller-heading", rs_controller_heading),
     ("rs-no-result", rs_no_result),
 ];

@@ -82,22 +82,37 @@ class _Maneuver(TypedDict):
 
 @final
 class Robot:
-    """Differential-drive robot: wheel diameter ``d``, track width ``b``, wheel speed limit.
+    """Differential-drive robot (2), (4): wheel diameter ``d`` [m], track width ``b`` [m],
+    wheel speed limit ``omega_max`` [rad/s], footprint ``radius`` [m].
 
-    Immutable; pickles and copies.
+    Top speed ``d omega_max / 2`` [m/s], top turn rate ``d omega_max / b`` [rad/s]. The
+    footprint is the disk of ``radius`` around the reference point (the midpoint of the wheel
+    axle); the controller keeps it inside the workspace C by working on ``C.shrink(radius)``.
+    Immutable; pickles and copies (radius included).
     """
 
     def __new__(
-        cls, wheel_diameter: float, track_width: float, omega_max: float
+        cls,
+        wheel_diameter: float,
+        track_width: float,
+        omega_max: float,
+        radius: float = 0.0,
     ) -> Robot: ...
     @property
-    def wheel_diameter(self) -> float: ...
+    def wheel_diameter(self) -> float:
+        """Wheel diameter ``d`` [m]."""
     @property
-    def track_width(self) -> float: ...
+    def track_width(self) -> float:
+        """Track width ``b`` [m] (distance between the wheels' contact points)."""
     @property
-    def omega_max(self) -> float: ...
+    def omega_max(self) -> float:
+        """Wheel angular speed limit [rad/s]."""
+    @property
+    def radius(self) -> float:
+        """Footprint radius [m] (0: a point robot)."""
     def wheel_speeds(self, u: npt.ArrayLike) -> _Array:
-        """(2): wheel speeds ``(omega_1, omega_2)`` of the input ``u``, shape (2,)."""
+        """(2): wheel speeds ``(omega_1, omega_2)`` [rad/s] (left, right) of the input
+        ``u = (u1 [m/s], u2 [rad/s])``, shape (2,)."""
     def input_from_wheel_speeds(self, w: npt.ArrayLike) -> _Array:
         """Inverse of (2), shape (2,)."""
 
@@ -124,6 +139,13 @@ class Workspace:
     @property
     def offsets(self) -> _Array:
         """Offsets ``b_i``, shape (n,)."""
+    def shrink(self, distance: float) -> Workspace:
+        """``C ⊖ disk(distance)`` [m]: where a disk of that radius fits in C.
+
+        The half-planes ``a_i . p <= b_i - distance`` with redundant sides removed (a convex
+        polygon again); ``distance`` negative, not finite or leaving no room raises
+        :class:`TmpcError` naming ``distance``.
+        """
     def contains(self, p: npt.ArrayLike, tol: float = 1e-9) -> bool: ...
     def __len__(self) -> int: ...
 
@@ -232,6 +254,29 @@ class ClosedLoop:
 class Controller:
     """The tailored MPC controller: OCP (18), its SQP solver and the feedback law (19).
 
+    Units: the state ``x = (x1, x2, x3)`` is the pose of the midpoint of the wheel axle,
+    ``x1``, ``x2`` in m and the heading ``x3`` in rad counter-clockwise from the x1 axis; the
+    input ``u = (u1, u2)`` is the forward speed in m/s and the turn rate in rad/s (ROS:
+    ``linear.x`` and ``angular.z`` of a Twist); ``dt`` is in s.
+
+    Parameters (docs/guide.md has a worked example):
+
+    * ``dt``: the control period [s] at which :meth:`step` is called (0.05 to 0.5 s).
+    * ``horizon`` ``N``: steps with the stage cost; 1 to 10 is the intended range (longer is
+      cheaper in closed loop, slower to solve). OCP (18) has ``N + 4`` steps.
+    * ``eta`` in ``[0.5, 1)``: the four terminal steps turn at most ``eta pi / dt`` (D of
+      (11)), i.e. ``eta pi`` rad per step (Lemma 2 needs a quarter turn: ``eta >= 0.5``).
+      The point g of (12) lies ``(dt u1 / 2) tan(dt u2 / 2) / (dt u2 / 2)`` ahead, which
+      grows without bound as ``eta`` nears 1, so a large ``eta`` makes ``g`` in C restrictive
+      near walls; 0.6 to 0.75 is a good start.
+    * ``Q`` (3x3 SPD): weight of the pose error (m², m², rad²); ``R`` (2x2 SPD): weight of the
+      input ((m/s)², (rad/s)²); a larger ``R`` gives slower, smoother motion.
+    * ``beta`` > 0: extra weight of the terminal steps' inputs (``l_phi``). Theorem 6 (the
+      value decrease (25), hence convergence) is proven for ``beta >= q / r`` of (21);
+      ``beta="auto"`` uses ``1.01 q / r`` (reported by :attr:`beta`, and
+      ``constants()["beta_satisfies_theorem"]`` is then True). Smaller values (the paper uses
+      10) often work, are checked along every simulated loop, but carry no proof.
+
     Pickles and copies: the copy is a new controller from the same arguments and settings, with
     a cold warm start. A controller in use by another thread when the process forked raises
     :class:`SolverError` in the child (create a new one there).
@@ -247,7 +292,7 @@ class Controller:
         eta: float,
         Q: npt.ArrayLike,
         R: npt.ArrayLike,
-        beta: float,
+        beta: float | Literal["auto"],
         *,
         normalize_heading: bool = True,
         max_iterations: int = 100,
@@ -268,13 +313,19 @@ class Controller:
     @property
     def eta(self) -> float: ...
     @property
-    def beta(self) -> float: ...
+    def beta(self) -> float:
+        """Terminal weight ``beta`` (for ``beta="auto"``: the computed ``1.01 q / r``)."""
     @property
     def target(self) -> _Array: ...
     @property
     def robot(self) -> Robot: ...
     @property
-    def workspace(self) -> Workspace: ...
+    def workspace(self) -> Workspace:
+        """The workspace C as given (the room the footprint disk stays in)."""
+    @property
+    def reference_workspace(self) -> Workspace:
+        """``workspace.shrink(robot.radius)``: the set OCP (18) constrains the reference point
+        to (C itself for radius 0)."""
     @property
     def Q(self) -> _Array: ...
     @property

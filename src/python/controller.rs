@@ -4,8 +4,33 @@
 use super::*;
 
 /// The tailored MPC controller: OCP (18), its SQP solver and the feedback law (19) with warm
-/// start and certified fallback. Pickles and copies: the copy is a new controller built from the
-/// same arguments and settings, with a cold warm start.
+/// start and certified fallback.
+///
+/// Units: the state ``x = (x1, x2, x3)`` is the pose of the midpoint of the wheel axle,
+/// ``x1``, ``x2`` in m and the heading ``x3`` in rad counter-clockwise from the x1 axis; the
+/// input ``u = (u1, u2)`` is the forward speed in m/s and the turn rate in rad/s (ROS:
+/// ``linear.x`` and ``angular.z`` of a Twist); ``dt`` is in s.
+///
+/// Parameters (docs/guide.md has a worked example):
+///
+/// * ``dt``: the control period [s] at which :meth:`step` is called (0.05 to 0.5 s).
+/// * ``horizon`` ``N``: steps with the stage cost; 1 to 10 is the intended range (longer is
+///   cheaper in closed loop, slower to solve). OCP (18) has ``N + 4`` steps.
+/// * ``eta`` in ``[0.5, 1)``: the four terminal steps turn at most ``eta pi / dt`` (D of
+///   (11)), i.e. ``eta pi`` rad per step (Lemma 2 needs a quarter turn: ``eta >= 0.5``).
+///   The point g of (12) lies ``(dt u1 / 2) tan(dt u2 / 2) / (dt u2 / 2)`` ahead, which
+///   grows without bound as ``eta`` nears 1, so a large ``eta`` makes ``g`` in C restrictive
+///   near walls; 0.6 to 0.75 is a good start.
+/// * ``Q`` (3x3 SPD): weight of the pose error (m², m², rad²); ``R`` (2x2 SPD): weight of the
+///   input ((m/s)², (rad/s)²); a larger ``R`` gives slower, smoother motion.
+/// * ``beta`` > 0: extra weight of the terminal steps' inputs (``l_phi``). Theorem 6 (the
+///   value decrease (25), hence convergence) is proven for ``beta >= q / r`` of (21);
+///   ``beta="auto"`` uses ``1.01 q / r`` (reported by :attr:`beta`, and
+///   ``constants()["beta_satisfies_theorem"]`` is then True). Smaller values (the paper uses
+///   10) often work, are checked along every simulated loop, but carry no proof.
+///
+/// Pickles and copies: the copy is a new controller built from the same arguments and settings,
+/// with a cold warm start.
 #[pyclass(module = "tmpc._core", name = "Controller", frozen)]
 pub struct PyController {
     /// The stateful controller; locked (with the GIL released) by every call that uses it.
@@ -183,7 +208,7 @@ impl PyController {
         eta: f64,
         Q: &Bound<'_, PyAny>,
         R: &Bound<'_, PyAny>,
-        beta: f64,
+        beta: &Bound<'_, PyAny>,
         normalize_heading: bool,
         max_iterations: BigInt,
         kkt_tolerance: f64,
@@ -199,6 +224,30 @@ impl PyController {
         let target = state_arg(target, "target")?;
         let q = matrix_arg::<3, 3>(Q, "Q")?;
         let r = matrix_arg::<2, 2>(R, "R")?;
+        // beta: a number, or "auto" for 1.01 q/r (tmpc::auto_beta), computed below
+        let auto = match beta.cast::<PyString>() {
+            Ok(s) if s.to_cow()? == "auto" => true,
+            Ok(s) => {
+                return Err(invalid(
+                    "beta",
+                    format!("must be a number or \"auto\", got {:?}", s.to_cow()?),
+                ))
+            }
+            Err(_) => false,
+        };
+        let beta: f64 = if auto {
+            1.0 // replaced by auto_beta
+        } else {
+            beta.extract().map_err(|_| {
+                PyTypeError::new_err(format!(
+                    "argument 'beta': must be a real number or \"auto\", not {}",
+                    beta.get_type()
+                        .name()
+                        .map(|n| n.to_string())
+                        .unwrap_or_default()
+                ))
+            })?
+        };
         let horizon = horizon.get("horizon", 1, crate::MAX_HORIZON as i64)? as usize;
         let max_iterations = max_iterations.get("max_iterations", 1, i64::MAX)? as usize;
         let multistart_threads = multistart_threads.get(
@@ -254,6 +303,7 @@ impl PyController {
             beta,
         };
         let (ctrl, ocp) = guarded(|| {
+            let spec = if auto { spec.with_auto_beta()? } else { spec };
             let ocp = Ocp::new(spec.clone())?;
             Ok((Controller::new(spec, settings)?, ocp))
         })?;
@@ -283,7 +333,8 @@ impl PyController {
     fn eta(&self) -> f64 {
         self.ocp.spec().eta
     }
-    /// Terminal input weight ``beta`` of ``l_phi``.
+    /// Terminal input weight ``beta`` of ``l_phi`` (for ``beta="auto"``: the computed
+    /// ``1.01 q / r``).
     #[getter]
     fn beta(&self) -> f64 {
         self.ocp.spec().beta
@@ -300,11 +351,24 @@ impl PyController {
             inner: self.ocp.spec().robot,
         }
     }
-    /// The workspace C.
+    /// The workspace C as given (the room: the robot's footprint disk stays inside it).
     #[getter]
     fn workspace(&self) -> PyWorkspace {
-        PyWorkspace {
-            inner: self.ocp.workspace().clone(),
+        PyWorkspace::new(self.ocp.spec().workspace.clone())
+    }
+    /// The workspace of the reference point, ``C ⊖ disk = workspace.shrink(robot.radius)``:
+    /// the set the constraints of OCP (18) use (C itself for radius 0). Rust:
+    /// ``Ocp::workspace``.
+    #[getter]
+    fn reference_workspace(&self) -> PyResult<PyWorkspace> {
+        let r = self.ocp.spec().robot.radius();
+        if r > 0.0 {
+            Ok(PyWorkspace {
+                inner: self.ocp.workspace().clone(),
+                origin: Some(Box::new((self.workspace(), r))),
+            })
+        } else {
+            Ok(self.workspace())
         }
     }
     /// State weight ``Q``, shape (3, 3) (read-only).

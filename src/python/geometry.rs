@@ -2,8 +2,14 @@
 
 use super::*;
 
-/// Differential-drive robot: wheel diameter ``d`` [m], track width ``b`` [m] and wheel speed
-/// limit ``omega_max`` [rad/s], as in (2) and (4). Immutable; pickles and copies.
+/// Differential-drive robot: wheel diameter ``d`` [m], track width ``b`` [m], wheel speed
+/// limit ``omega_max`` [rad/s], as in (2) and (4), and footprint ``radius`` [m] (default 0).
+///
+/// Its top speed is ``d omega_max / 2`` [m/s] (both wheels at ``omega_max``) and its top turn
+/// rate ``d omega_max / b`` [rad/s] (turning on the spot). The footprint is the disk of
+/// ``radius`` around the reference point (the midpoint of the wheel axle, whose pose is the
+/// state); it must stay inside the workspace C at the samples and between them, which the
+/// controller guarantees by working on ``C.shrink(radius)``. Immutable; pickles and copies.
 #[pyclass(module = "tmpc._core", name = "Robot", frozen, skip_from_py_object)]
 #[derive(Clone)]
 pub struct PyRobot {
@@ -13,10 +19,19 @@ pub struct PyRobot {
 #[pymethods]
 impl PyRobot {
     #[new]
-    #[pyo3(signature = (wheel_diameter, track_width, omega_max))]
-    fn new(wheel_diameter: f64, track_width: f64, omega_max: f64) -> PyResult<Self> {
-        let inner = guarded(|| Robot::new(wheel_diameter, track_width, omega_max))?;
+    #[pyo3(signature = (wheel_diameter, track_width, omega_max, radius = 0.0))]
+    fn new(wheel_diameter: f64, track_width: f64, omega_max: f64, radius: f64) -> PyResult<Self> {
+        let inner =
+            guarded(|| Robot::new(wheel_diameter, track_width, omega_max)?.with_radius(radius))?;
         Ok(Self { inner })
+    }
+
+    /// Footprint radius [m]: the disk of this radius around the reference point (the midpoint
+    /// of the wheel axle) must stay inside the workspace C; the controller works on
+    /// ``C.shrink(radius)``. 0 (the default) is the paper's point robot.
+    #[getter]
+    fn radius(&self) -> f64 {
+        self.inner.radius()
     }
 
     /// Wheel diameter ``d`` [m].
@@ -62,24 +77,26 @@ impl PyRobot {
         Ok(arr1(py, &u))
     }
 
-    /// Pickle support: rebuilt by the constructor.
-    fn __reduce__<'py>(&self, py: Python<'py>) -> (Bound<'py, PyType>, (f64, f64, f64)) {
+    /// Pickle support: rebuilt by the constructor (radius included).
+    fn __reduce__<'py>(&self, py: Python<'py>) -> (Bound<'py, PyType>, (f64, f64, f64, f64)) {
         (
             py.get_type::<Self>(),
             (
                 self.inner.wheel_diameter(),
                 self.inner.track_width(),
                 self.inner.omega_max(),
+                self.inner.radius(),
             ),
         )
     }
 
     fn __repr__(&self) -> String {
         format!(
-            "Robot(wheel_diameter={:?}, track_width={:?}, omega_max={:?})",
+            "Robot(wheel_diameter={:?}, track_width={:?}, omega_max={:?}, radius={:?})",
             self.inner.wheel_diameter(),
             self.inner.track_width(),
-            self.inner.omega_max()
+            self.inner.omega_max(),
+            self.inner.radius()
         )
     }
 }
@@ -107,13 +124,28 @@ pub(super) fn check_sides(obj: &Bound<'_, PyAny>, name: &str, what: &str) -> PyR
 }
 
 /// Convex, compact workspace ``C = {p : a_i . p <= b_i}`` with unit outward normals and its
-/// vertices (counter-clockwise). Build it with :meth:`box`, :meth:`polygon` or
-/// :meth:`from_halfspaces`. Immutable (its arrays are read-only); pickles and copies (as
-/// ``Workspace.polygon(vertices)``, which rebuilds it exactly).
+/// vertices (counter-clockwise), coordinates in metres. Build it with :meth:`box`,
+/// :meth:`polygon` or :meth:`from_halfspaces`; :meth:`shrink` gives the positions where a disk
+/// fits. Immutable (its arrays are read-only); pickles and copies (as
+/// ``Workspace.polygon(vertices)``, which rebuilds it exactly, or, for a shrunk workspace, as
+/// the same :meth:`shrink` of the pickled original).
 #[pyclass(module = "tmpc._core", name = "Workspace", frozen, skip_from_py_object)]
 #[derive(Clone)]
 pub struct PyWorkspace {
     pub(super) inner: Workspace,
+    /// For a workspace made by :meth:`shrink`: the workspace it was shrunk from and the
+    /// distance (pickling rebuilds it by the same call, bit for bit).
+    pub(super) origin: Option<Box<(PyWorkspace, f64)>>,
+}
+
+impl PyWorkspace {
+    /// A workspace built by a constructor (pickled as ``Workspace.polygon(vertices)``).
+    pub(super) fn new(inner: Workspace) -> Self {
+        Self {
+            inner,
+            origin: None,
+        }
+    }
 }
 
 #[pymethods]
@@ -123,7 +155,7 @@ impl PyWorkspace {
     #[pyo3(signature = (xmin, xmax, ymin, ymax))]
     fn r#box(xmin: f64, xmax: f64, ymin: f64, ymax: f64) -> PyResult<Self> {
         let inner = guarded(|| Workspace::rectangle(xmin, xmax, ymin, ymax))?;
-        Ok(Self { inner })
+        Ok(Self::new(inner))
     }
 
     /// A convex polygon from its vertices in order (either orientation), shape (n, 2), n >= 3.
@@ -133,7 +165,7 @@ impl PyWorkspace {
         check_sides(vertices, "vertices", "vertices")?;
         let v = points_arg(vertices, "vertices")?;
         let inner = guarded(|| Workspace::polygon(&v))?;
-        Ok(Self { inner })
+        Ok(Self::new(inner))
     }
 
     /// The polygon ``{p : A p <= b}`` from half-spaces, ``A`` of shape (m, 2), ``b`` of shape
@@ -147,7 +179,22 @@ impl PyWorkspace {
         let b = vector_arg(b, "b")?;
         let inner =
             guarded(|| Workspace::from_halfspaces(&a, &b).map_err(|e| rename(e, &[("a", "A")])))?;
-        Ok(Self { inner })
+        Ok(Self::new(inner))
+    }
+
+    /// The Minkowski difference ``C ⊖ disk(distance)`` [m]: the positions where a disk of
+    /// radius ``distance`` lies inside C. Exactly the half-planes ``a_i . p <= b_i - distance``
+    /// (the same normals, offsets moved in), with the sides this makes redundant removed and
+    /// the vertices recomputed; again a convex polygon. ``shrink(0)`` is C itself. A
+    /// ``distance`` that is negative, not finite, or leaves no room (the result empty, a segment
+    /// or a point) raises :class:`TmpcError` naming ``distance``.
+    #[pyo3(signature = (distance))]
+    fn shrink(&self, distance: f64) -> PyResult<Self> {
+        let inner = guarded(|| self.inner.shrink(distance))?;
+        Ok(Self {
+            inner,
+            origin: Some(Box::new((self.clone(), distance))),
+        })
     }
 
     /// Vertices, counter-clockwise, shape (n, 2) (read-only).
@@ -177,11 +224,24 @@ impl PyWorkspace {
     }
 
     /// Pickle support: ``Workspace.polygon(vertices)`` (the counter-clockwise vertices determine
-    /// the normals and offsets, so the copy is equal bit for bit).
-    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
+    /// the normals and offsets, so the copy is equal bit for bit); a shrunk workspace as
+    /// ``Workspace.shrink(original, distance)``.
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        if let Some(o) = &self.origin {
+            let (orig, d) = &**o;
+            let orig = Bound::new(py, orig.clone())?.into_any();
+            let d = d.into_pyobject(py)?.into_any();
+            return Ok((
+                py.get_type::<Self>().getattr("shrink")?,
+                PyTuple::new(py, [orig, d])?,
+            ));
+        }
         Ok((
             py.get_type::<Self>().getattr("polygon")?,
-            (self.vertices(py).into_any(),),
+            PyTuple::new(py, [self.vertices(py).into_any()])?,
         ))
     }
 

@@ -450,3 +450,54 @@ fn the_point_robots_loop_fails_the_disk_check() {
     let dense = dense_disk_violation(&room, 0.25, &cl, dt);
     assert!(dense >= 0.24, "{dense}");
 }
+
+/// q/r of (21) computed here: r by dense sampling of the boundary of U (the diamond
+/// `2|u1| + b|u2| = d omega_max`), q over the vertices of `x_set` with heading errors ±pi.
+fn independent_q_over_r(spec: &OcpSpec, x_set: &Workspace) -> f64 {
+    let rob = spec.robot;
+    let lim = rob.wheel_diameter() * rob.omega_max();
+    let c = [
+        P::new(0.5 * lim, 0.0),
+        P::new(0.0, lim / rob.track_width()),
+        P::new(-0.5 * lim, 0.0),
+        P::new(0.0, -lim / rob.track_width()),
+    ];
+    let mut r_min = f64::INFINITY;
+    let samples = 200_000;
+    for i in 0..4 {
+        let (a, b) = (c[i], c[(i + 1) % 4]);
+        for s in 0..=samples {
+            let u = a + (b - a) * (s as f64 / samples as f64);
+            r_min = r_min.min(u.dot(&(spec.r * u)));
+        }
+    }
+    let mut q_max: f64 = 0.0;
+    for v in x_set.vertices() {
+        for h in [-PI, PI] {
+            let e = nalgebra::Vector3::new(v[0] - spec.target[0], v[1] - spec.target[1], h);
+            q_max = q_max.max(e.dot(&(spec.q * e)));
+        }
+    }
+    q_max / r_min
+}
+
+#[test]
+fn auto_beta_is_just_above_an_independent_q_over_r() {
+    let paper = OcpSpec::paper(1);
+    let mut foot = pentagon_spec(0.3, State::new(0.5, 0.5, PI / 4.0), 3);
+    foot.beta = 1e-3;
+    for spec in [paper, OcpSpec::pentagon(3), foot] {
+        let x_set = spec.workspace.shrink(spec.robot.radius()).unwrap();
+        let qr = independent_q_over_r(&spec, &x_set);
+        let beta = tmpc::auto_beta(&spec).unwrap();
+        assert!(
+            (beta / (1.01 * qr) - 1.0).abs() <= 1e-8,
+            "{beta} vs 1.01 * {qr}"
+        );
+        let with = spec.clone().with_auto_beta().unwrap();
+        assert_eq!(with.beta, beta);
+        let ctrl = Controller::new(with, ControllerSettings::default()).unwrap();
+        assert!(ctrl.constants().beta_satisfies_theorem(beta));
+        assert!(!ctrl.constants().beta_satisfies_theorem(0.99 * qr));
+    }
+}

@@ -18,6 +18,14 @@
 //!   the same); reported in [`StepReport::heading_shift`]. Can be turned off.
 //!
 //! # Tolerances: the chain
+//! For a robot with a footprint radius `rho > 0` ([`crate::Robot::with_radius`]), C below
+//! stands for `C ⊖ disk(rho)` ([`crate::Ocp::workspace`], [`crate::Workspace::shrink`]), the
+//! convex polygon the OCP works on: every link holds for it as written, and since
+//! `p ∈ C ⊖ disk + SET_TOL` means that the disk around `p` reaches at most `SET_TOL` out of
+//! the room C, the chain keeps the robot's body in C to `SET_TOL`. The target's position must
+//! then lie in `C ⊖ disk` (its disk in C) to `TARGET_TOL`, and measured states are projected
+//! onto `C ⊖ disk`. For `rho = 0` nothing changes.
+//!
 //! Every applied sequence is *admissible*: rolled out with the exact model from the state the
 //! controller plans from, its inputs lie in U∩D (D only for the four terminal steps), every
 //! `g(x_k, u_k)` and every state `x_1 .. x_{N+4}` lies in X∩E, all to [`SET_TOL`] (1e-9, in

@@ -12,6 +12,24 @@
 //! Variables of one step are ordered `(x1, x2, x3, u1, u2)`: position (m), heading (rad, from the
 //! x1 axis), forward speed (m/s), turn rate (rad/s).
 //!
+//! **Units and meaning.** The state `x = (x1, x2, x3)` is the pose of the robot's reference
+//! point, the midpoint of the wheel axle: `x1`, `x2` in metres, heading `x3` in radians,
+//! counter-clockwise from the x1 axis. The input `u = (u1, u2)` is the forward speed (m/s) and
+//! the turn rate (rad/s); in ROS conventions `u1` is `linear.x` and `u2` is `angular.z` of a
+//! `geometry_msgs/Twist`. The wheel speeds of (2) ([`Robot::wheel_speeds`], left and right)
+//! are in rad/s; the sampling period `dt` is in seconds.
+//!
+//! **Footprint.** [`Robot::with_radius`] gives the robot a round body: a disk around the
+//! reference point that must stay inside the workspace C, at the samples and between them. The
+//! OCP works on `C ⊖ disk` ([`Workspace::shrink`]; [`Ocp::workspace`], while
+//! `OcpSpec::workspace` stays C), a convex polygon, so Lemmas 1, 2 and Theorem 6 apply to it
+//! unchanged, and [`simulate`]'s dense check measures the disk against C.
+//!
+//! **Parameters.** [`OcpSpec`] documents what `dt`, `N`, `eta`, `Q`, `R` and `beta` trade;
+//! [`auto_beta`] / [`OcpSpec::with_auto_beta`] give `beta = 1.01 q/r`, which Theorem 6 covers.
+//! `docs/guide.md` in the repository goes from a robot's data sheet to a running loop, and
+//! `examples/custom_robot.rs` is its Rust code.
+//!
 //! The public API is what this page lists; the modules themselves are private. Building an
 //! [`OcpSpec`] by hand needs nalgebra's `Matrix3`/`Matrix2`: use the re-exported [`nalgebra`]
 //! (`tmpc::nalgebra::Matrix3`), so an embedder needs no second copy of it.

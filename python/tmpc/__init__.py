@@ -59,6 +59,21 @@ Twist). The wheel speeds of (2), ``omega_1 = (2 u1 - b u2) / d`` (left) and
 with ``d`` the wheel diameter and ``b`` the track width in metres, and
 ``|omega_i| <= omega_max`` is the input set U of (4).
 
+**Footprint.** ``Robot(..., radius=r)`` gives the robot a round body: the
+disk of radius ``r`` [m] around the reference point must stay inside the
+workspace C, at the samples and between them. The controller works on
+``C.shrink(r)`` (``Controller.reference_workspace``; ``Controller.workspace``
+is C as given), a convex polygon again, so the paper's guarantees carry over;
+the target's disk must lie in C too.
+
+**Parameters.** ``dt`` [s] is the control period, ``horizon`` N (1 to 10) the
+steps with the stage cost, ``eta`` in [0.5, 1) bounds the terminal steps' turn
+rate by ``eta pi / dt``, ``Q`` and ``R`` weight the pose error and the input,
+and ``beta`` the terminal steps' inputs: Theorem 6 needs ``beta >= q / r`` of
+(21), and ``beta="auto"`` uses ``1.01 q / r`` (see ``help(tmpc.Controller)``).
+The repository's ``docs/guide.md`` goes from a robot's data sheet to a
+running loop.
+
 This package is the controller library only; numpy is its one dependency. The
 studies (the paper's experiment, the campaign, the peer and multistart benches,
 the command line ``python -m tmpc_studies``) are the separate package

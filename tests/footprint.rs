@@ -501,3 +501,35 @@ fn auto_beta_is_just_above_an_independent_q_over_r() {
         assert!(!ctrl.constants().beta_satisfies_theorem(0.99 * qr));
     }
 }
+
+/// Near and beyond the inradius: `shrink` either succeeds with vertices at distance r from the
+/// boundary of C, or fails naming `distance`, and then no grid point of C has a clearance
+/// above r: the disk does not fit. Never a panic.
+#[test]
+fn shrink_fails_exactly_when_the_disk_does_not_fit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let (mut ok, mut err) = (0, 0);
+    for case in 0..60 {
+        let c = random_polygon(&mut rng, 3 + case % 10);
+        let rho = inradius_estimate(&c);
+        let r = rng.random_range(0.8..1.5) * rho;
+        match c.shrink(r) {
+            Ok(s) => {
+                ok += 1;
+                for v in s.vertices() {
+                    let (ins, d) = inside_and_clearance(c.vertices(), v);
+                    assert!(ins && (d - r).abs() <= 1e-9, "case {case}");
+                }
+            }
+            Err(Error::InvalidArgument {
+                name: "distance", ..
+            }) => {
+                err += 1;
+                // no grid point of C has clearance above r: the disk does not fit anywhere
+                assert!(rho <= r + 1e-9, "case {case}: a disk of {rho} fits, r {r}");
+            }
+            Err(other) => panic!("case {case}: {other:?}"),
+        }
+    }
+    assert!(ok > 5 && err > 5, "{ok} {err}");
+}

@@ -419,7 +419,10 @@ def constants(
     Q: npt.ArrayLike,
     R: npt.ArrayLike,
 ) -> _Constants:
-    """``r``, ``q`` of (21), ``beta_min = q / r`` and the worst case over all targets in C."""
+    """``r``, ``q`` of (21), ``beta_min = q / r`` and the worst case over all targets in C.
+
+    X of (3) is ``workspace.shrink(robot.radius)`` (as in the controller).
+    """
 
 def setup(name: str) -> _Setup:
     """The parameters of a named setup (``"paper"``: Section VI; ``"pentagon"``: the studies'

@@ -170,7 +170,9 @@ pub(super) fn maneuvers<'py>(
 }
 
 /// The constants ``r``, ``q`` of (21), ``beta_min = q / r``, and ``q_any_target``,
-/// ``beta_min_any_target`` (the worst case over all targets in C).
+/// ``beta_min_any_target`` (the worst case over all targets in C). For a robot with a
+/// footprint, X of (3) is ``workspace.shrink(robot.radius)``, as in the controller, so this
+/// equals :meth:`Controller.constants` (without ``beta_satisfies_theorem``).
 #[pyfunction]
 #[pyo3(signature = (robot, workspace, target, Q, R))]
 pub(super) fn constants<'py>(

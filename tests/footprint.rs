@@ -533,3 +533,35 @@ fn shrink_fails_exactly_when_the_disk_does_not_fit() {
     }
     assert!(ok > 5 && err > 5, "{ok} {err}");
 }
+
+/// Link 5 of the tolerance chain with a footprint: a measured state whose disk reaches at
+/// most `state_tolerance` out of C is projected onto C ⊖ disk (the plan's start then has its
+/// disk inside C); further out it is an error naming `x`.
+#[test]
+fn slightly_outside_states_are_projected_onto_the_shrunk_set() {
+    let radius = 0.25;
+    let spec = pentagon_spec(radius, State::new(0.5, 0.5, PI / 4.0), 3);
+    let room = spec.workspace.clone();
+    let mut ctrl = Controller::new(spec, ControllerSettings::default()).unwrap();
+    // 1e-7 m beyond the shrunk left edge x1 = -3 + r: the disk pokes 1e-7 m out of C
+    let x = State::new(-3.0 + radius - 1e-7, 0.2, 0.0);
+    let rep = ctrl.step_report(&x).unwrap();
+    assert!(
+        rep.projection > 0.0 && rep.projection <= 1.1e-7,
+        "{}",
+        rep.projection
+    );
+    let (u, xs) = ctrl.plan().unwrap();
+    let (_, d) = inside_and_clearance(room.vertices(), &xs[0].xy());
+    assert!(d >= radius - 1e-12, "planned start clearance {d}");
+    assert!(ctrl.ocp().input_set().contains(&u[0], tmpc::SET_TOL));
+    ctrl.reset();
+    match ctrl.step(&State::new(-3.0 + radius - 1e-5, 0.2, 0.0)) {
+        Err(Error::OutsideSet {
+            name: "x", reason, ..
+        }) => {
+            assert!(reason.contains("state_tolerance"), "{reason}")
+        }
+        other => panic!("{other:?}"),
+    }
+}

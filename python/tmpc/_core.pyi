@@ -244,7 +244,9 @@ class ClosedLoop:
     @property
     def solve_time(self) -> _Array: ...
     @property
-    def max_violation(self) -> float: ...
+    def max_violation(self) -> float:
+        """Largest continuous-time violation along the loop (dense sampling): of U, D, E, and of
+        C by the footprint disk (how far the disk of ``robot.radius`` reaches out of C, m)."""
     @property
     def predicted_x(self) -> _Array: ...
     @property

@@ -255,7 +255,9 @@ pub struct PyClosedLoop {
     pub(super) paths: Vec<String>,
     /// Wall time of each step inside Rust [s], shape (K,).
     pub(super) solve_time: Py<PyArray1<f64>>,
-    /// Largest continuous-time violation of C, E, U and D along the loop (dense sampling).
+    /// Largest continuous-time violation of C, E, U and D along the loop (dense sampling); for
+    /// C it is how far the robot's footprint disk reaches out of the room C [m] (0 for a point
+    /// robot inside C).
     pub(super) max_violation: f64,
     /// States of the prediction at ``k = 0``, shape (N+5, 3) (no rows if step 0 failed).
     pub(super) predicted_x: Py<PyArray2<f64>>,

@@ -1,8 +1,10 @@
 //! Per-step statistics of the warm controller step along the closed loops of Section VI (the
 //! three initial states, 60 steps each, repeated 5 times): median, p90, p99 and max step time,
-//! SQP iterations per step, Clarabel iterations per QP, and how often the certified fallback was
-//! applied. The criterion bench `warm_step_paper_loops` reports the mean over the same loops;
-//! this example gives the distribution.
+//! SQP iterations per step, Clarabel iterations per QP, the share of QPs solved by the
+//! active-set QP, how often the certified fallback was applied, the closed-loop cost and the
+//! steps where (25) fails. The criterion bench `warm_step_paper_loops` reports the mean over the
+//! same loops; this example gives the distribution (`cargo bench --bench warm_step_distribution`
+//! prints it for every configuration).
 //!
 //! `cargo run --release --example warm_step_stats -- 1 5` (horizons; default 1 and 5).
 //! `--no-prediction` starts every warm SQP from the plain shifted candidate instead.
@@ -10,45 +12,42 @@
 //! `--noise SIGMA` adds seeded Gaussian noise of standard deviation SIGMA (m and rad) to the
 //! state after every step (`x_{k+1} = f(x_k, u_k) + w_k`), as a real robot's measurements are;
 //! a state pushed outside C is put back onto C (the estimator's job), so every step is warm.
+//! `--far D` also prints the statistics of the steps at least D (max-norm) from x* only.
 
 use std::f64::consts::{FRAC_PI_2, PI};
 use tmpc::{Controller, ControllerSettings, OcpSpec, State, StepPath};
+
+/// One configuration of the loops.
+#[derive(Debug, Clone, Copy)]
+pub struct Config {
+    pub horizon: usize,
+    pub noise: f64,
+    pub real_time: bool,
+    pub prediction: bool,
+}
+
+/// The statistics of the warm steps of one configuration.
+#[derive(Debug, Clone)]
+pub struct Stats {
+    /// Step times in microseconds, sorted.
+    pub times: Vec<f64>,
+    pub sqp_iterations: usize,
+    pub qp_iterations: usize,
+    pub qps: usize,
+    pub active_set_qps: usize,
+    pub fallbacks: usize,
+    pub loop_cost: f64,
+    pub decrease_fails: usize,
+}
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     let i = ((sorted.len() - 1) as f64 * p).round() as usize;
     sorted[i]
 }
 
-fn main() -> Result<(), tmpc::Error> {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    let prediction = !args.iter().any(|a| a == "--no-prediction");
-    let real_time = args.iter().any(|a| a == "--real-time");
-    let noise: f64 = args
-        .iter()
-        .position(|a| a == "--noise")
-        .and_then(|i| args.get(i + 1))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0.0);
-    let mut horizons: Vec<usize> = args
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| *i == 0 || args[i - 1] != "--noise")
-        .filter_map(|(_, a)| a.parse().ok())
-        .collect();
-    if horizons.is_empty() {
-        horizons = vec![1, 5];
-    }
-    let starts = [
-        State::new(-1.5, 1.5, FRAC_PI_2),
-        State::new(-1.5, -1.5, PI),
-        State::new(1.5, -1.5, 0.0),
-    ];
-    println!(
-        "warm_start_prediction = {prediction}, real_time = {real_time}, noise sigma = {noise:e}"
-    );
-    // a seeded standard normal (SplitMix64 and Box-Muller)
-    let mut seed: u64 = 0x5eed;
-    let mut normal = move || {
+/// A seeded standard normal (SplitMix64 and Box-Muller).
+fn normal_source(mut seed: u64) -> impl FnMut() -> f64 {
+    move || {
         let mut next = || {
             seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
             let mut z = seed;
@@ -58,69 +57,155 @@ fn main() -> Result<(), tmpc::Error> {
         };
         let (a, b) = (next(), next());
         (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos()
+    }
+}
+
+/// Run the three Section VI loops 5 times; the statistics of every warm step, and of the warm
+/// steps at least `far` from x* (max-norm).
+pub fn run(cfg: Config, far: f64) -> Result<(Stats, Stats), tmpc::Error> {
+    let starts = [
+        State::new(-1.5, 1.5, FRAC_PI_2),
+        State::new(-1.5, -1.5, PI),
+        State::new(1.5, -1.5, 0.0),
+    ];
+    let settings = ControllerSettings {
+        warm_start_prediction: cfg.prediction,
+        real_time: cfg.real_time,
+        ..ControllerSettings::default()
     };
-    println!(
-        "   N  steps  median µs   p90 µs   p99 µs   max µs  SQP it/step  IPM it/QP  fallbacks  closed-loop cost  (25) fails"
-    );
-    for n in horizons {
-        let settings = ControllerSettings {
-            warm_start_prediction: prediction,
-            real_time,
-            ..ControllerSettings::default()
-        };
-        let mut ctrl = Controller::new(OcpSpec::paper(n), settings)?;
-        let mut times = Vec::new();
-        let (mut sqp_its, mut qp_its, mut fallbacks) = (0usize, 0usize, 0usize);
-        // sum of l(x_k, u_k) over the loops (one repetition), and steps where (25) fails
-        let (mut loop_cost, mut decrease_fails) = (0.0_f64, 0usize);
-        for rep in 0..5 {
-            for x0 in starts {
-                ctrl.reset();
-                let mut x = x0;
-                let mut prev: Option<(f64, f64)> = None;
-                for k in 0..60 {
-                    let r = ctrl.step_report(&x)?;
-                    if let Some((v, l)) = prev {
-                        if r.value > v - l + 1e-9 * v.max(1.0) && noise == 0.0 {
-                            decrease_fails += 1;
-                        }
+    let mut normal = normal_source(0x5eed);
+    let mut ctrl = Controller::new(OcpSpec::paper(cfg.horizon), settings)?;
+    let target = *ctrl.ocp().target();
+    let empty = || Stats {
+        times: Vec::new(),
+        sqp_iterations: 0,
+        qp_iterations: 0,
+        qps: 0,
+        active_set_qps: 0,
+        fallbacks: 0,
+        loop_cost: 0.0,
+        decrease_fails: 0,
+    };
+    let (mut all, mut distant) = (empty(), empty());
+    for rep in 0..5 {
+        for x0 in starts {
+            ctrl.reset();
+            let mut x = x0;
+            let mut prev: Option<(f64, f64)> = None;
+            for k in 0..60 {
+                let r = ctrl.step_report(&x)?;
+                let l = ctrl.ocp().cost().l(&x, &r.input);
+                // (25) along noise-free loops: V(x_{k+1}) <= V(x_k) - l(x_k, u_k)
+                let fails = cfg.noise == 0.0
+                    && prev.is_some_and(|(v, l)| r.value > v - l + 1e-9 * v.max(1.0));
+                prev = Some((r.value, l));
+                if k > 0 {
+                    let is_far = (x - target).amax() >= far;
+                    let sinks = if is_far {
+                        [Some(&mut all), Some(&mut distant)]
+                    } else {
+                        [Some(&mut all), None]
+                    };
+                    for s in sinks.into_iter().flatten() {
+                        s.times.push(r.solve_time.as_secs_f64() * 1e6);
+                        s.sqp_iterations += r.sqp.iterations;
+                        s.qp_iterations += r.sqp.qp_iterations;
+                        s.qps += r.sqp.iterations + r.sqp.elastic_qps;
+                        s.active_set_qps += r.sqp.active_set_qps;
+                        s.fallbacks += usize::from(r.path == StepPath::Fallback);
+                        s.decrease_fails += usize::from(fails);
                     }
-                    let l = ctrl.ocp().cost().l(&x, &r.input);
-                    prev = Some((r.value, l));
-                    if rep == 0 {
-                        loop_cost += l;
-                    }
-                    if k > 0 {
-                        times.push(r.solve_time.as_secs_f64() * 1e6);
-                        sqp_its += r.sqp.iterations;
-                        qp_its += r.sqp.qp_iterations;
-                        fallbacks += usize::from(r.path == StepPath::Fallback);
-                    }
-                    x = ctrl.ocp().model().f(&x, &r.input);
-                    if noise > 0.0 {
-                        x += State::new(noise * normal(), noise * normal(), noise * normal());
-                        let ws = ctrl.ocp().workspace();
-                        let p = ws.nearest_point(&x.xy());
-                        x[0] = p[0];
-                        x[1] = p[1];
-                    }
+                }
+                if rep == 0 {
+                    all.loop_cost += l;
+                }
+                x = ctrl.ocp().model().f(&x, &r.input);
+                if cfg.noise > 0.0 {
+                    x += State::new(
+                        cfg.noise * normal(),
+                        cfg.noise * normal(),
+                        cfg.noise * normal(),
+                    );
+                    let p = ctrl.ocp().workspace().nearest_point(&x.xy());
+                    x[0] = p[0];
+                    x[1] = p[1];
                 }
             }
         }
-        times.sort_by(f64::total_cmp);
-        let steps = times.len();
-        println!(
-            "{n:>4} {steps:>6} {:>10.0} {:>8.0} {:>8.0} {:>8.0} {:>12.2} {:>10.1} {:>10} {:>17.6} {:>12}",
-            percentile(&times, 0.5),
-            percentile(&times, 0.9),
-            percentile(&times, 0.99),
-            times[steps - 1],
-            sqp_its as f64 / steps as f64,
-            qp_its as f64 / sqp_its.max(1) as f64,
-            fallbacks,
-            loop_cost,
-            decrease_fails
-        );
+    }
+    for s in [&mut all, &mut distant] {
+        s.times.sort_by(f64::total_cmp);
+    }
+    Ok((all, distant))
+}
+
+/// The table header of [`row`].
+pub const HEADER: &str = "   N  steps  median µs   p90 µs   p99 µs   max µs  SQP it/step  IPM it/QP  active-set QPs  fallbacks  closed-loop cost  (25) fails";
+
+/// One table row.
+pub fn row(n: usize, s: &Stats) -> String {
+    let steps = s.times.len().max(1);
+    let q = |p| {
+        if s.times.is_empty() {
+            f64::NAN
+        } else {
+            percentile(&s.times, p)
+        }
+    };
+    format!(
+        "{n:>4} {:>6} {:>10.0} {:>8.0} {:>8.0} {:>8.0} {:>12.2} {:>10.1} {:>14.0}% {:>10} {:>17.6} {:>11}",
+        s.times.len(),
+        q(0.5),
+        q(0.9),
+        q(0.99),
+        q(1.0),
+        s.sqp_iterations as f64 / steps as f64,
+        s.qp_iterations as f64 / s.qps.max(1) as f64,
+        100.0 * s.active_set_qps as f64 / s.qps.max(1) as f64,
+        s.fallbacks,
+        s.loop_cost,
+        s.decrease_fails
+    )
+}
+
+#[allow(dead_code)] // the bench includes this file as a module and has its own main
+fn main() -> Result<(), tmpc::Error> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let prediction = !args.iter().any(|a| a == "--no-prediction");
+    let real_time = args.iter().any(|a| a == "--real-time");
+    let value = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+            .and_then(|v| v.parse::<f64>().ok())
+    };
+    let noise = value("--noise").unwrap_or(0.0);
+    let far = value("--far");
+    let mut horizons: Vec<usize> = args
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i == 0 || (args[i - 1] != "--noise" && args[i - 1] != "--far"))
+        .filter_map(|(_, a)| a.parse().ok())
+        .collect();
+    if horizons.is_empty() {
+        horizons = vec![1, 5];
+    }
+    println!(
+        "warm_start_prediction = {prediction}, real_time = {real_time}, noise sigma = {noise:e}"
+    );
+    println!("{HEADER}");
+    for n in horizons {
+        let cfg = Config {
+            horizon: n,
+            noise,
+            real_time,
+            prediction,
+        };
+        let (all, distant) = run(cfg, far.unwrap_or(f64::INFINITY))?;
+        println!("{}", row(n, &all));
+        if let Some(d) = far {
+            println!("{}   (steps at least {d} from x*)", row(n, &distant));
+        }
     }
     Ok(())
 }

@@ -103,7 +103,7 @@ pub struct ControllerSettings {
     pub warm_max_iterations: usize,
     /// Certified real-time mode (default false): a warm step solves one QP, puts the terminal
     /// state of the result on x* by a minimum-norm Gauss–Newton correction of the four terminal
-    /// inputs ([`REAL_TIME_CORRECTIONS`] steps at most), and applies it only when it passes the
+    /// inputs (`REAL_TIME_CORRECTIONS` = 3 steps at most), and applies it only when it passes the
     /// acceptance test of every step (admissible, terminal equality to `accept_tolerance`, no
     /// costlier than the certified candidate); otherwise the candidate. (25) and every
     /// constraint are kept; the value is not the optimum.
@@ -350,7 +350,8 @@ pub struct Controller {
     cand_u: Vec<Input>,
     cand_x: Vec<State>,
     trial_x: Vec<State>,
-    /// Correction of the last converged nominal warm solve (SQP solution minus candidate).
+    /// Correction of the last converged warm solve (SQP solution minus its base: the candidate
+    /// of a nominal step, the re-anchored shift of a non-nominal one).
     corr_u: Vec<Input>,
     corr_x: Vec<State>,
     have_corr: bool,
@@ -361,6 +362,9 @@ pub struct Controller {
     /// Predicted warm start (candidate plus the last correction); scratch for guesses (24).
     guess_u: Vec<Input>,
     guess_x: Vec<State>,
+    /// The base of a non-nominal warm start: the shifted plan and its predicted states.
+    base_u: Vec<Input>,
+    base_x: Vec<State>,
     last: Option<StepReport>,
     /// End of the time budget of the current step or solve ([`SqpSettings::time_budget`]).
     deadline: Option<Instant>,
@@ -397,6 +401,8 @@ impl Controller {
             result_u: vec![Input::zeros(); m],
             guess_u: vec![Input::zeros(); m],
             guess_x: vec![State::zeros(); m + 1],
+            base_u: vec![Input::zeros(); m],
+            base_x: vec![State::zeros(); m + 1],
             last: None,
             deadline: None,
             ocp,
@@ -960,14 +966,12 @@ impl Controller {
         self.last = None;
         let (xs, shift, projection) = self.normalize("x", x)?;
         // previous plan, expressed in the current heading frame
-        let nominal = self.have_plan && {
-            let mut pred = self.plan_x[1];
-            pred[2] += self.plan_shift - shift;
-            (pred - xs).amax() <= self.settings.nominal_tolerance
-        };
+        let mut pred = self.plan_x[1];
+        pred[2] += self.plan_shift - shift;
+        let nominal = self.have_plan && (pred - xs).amax() <= self.settings.nominal_tolerance;
         let mut report = if self.have_plan {
             let cand = self.certified_candidate(&xs, nominal)?;
-            let rep = self.warm_solve(&xs, nominal);
+            let rep = self.warm_solve(&xs, &pred, nominal);
             self.apply_warm(&xs, nominal, &cand, rep)
         } else {
             self.apply_cold(&xs)?
@@ -1006,44 +1010,52 @@ impl Controller {
         self.constants.beta_satisfies_theorem(self.ocp.spec().beta)
     }
 
-    /// The warm SQP solve of a step: from the candidate (plus the previous step's correction,
-    /// with the predicted warm start) when nominal, otherwise re-anchored at the measured state:
-    /// the previous plan shifted with the split of Theorem 6, rolled out from the measured state,
-    /// with the previous solve's multipliers shifted.
-    fn warm_solve(&mut self, xs: &State, nominal: bool) -> SqpReport {
+    /// The warm SQP solve of a step from `xs`, `pred` being the state the plan predicted.
+    ///
+    /// Nominal: from the candidate plus the previous step's correction (the predicted warm
+    /// start). Otherwise re-anchored at the measured state as a multiple-shooting start: the
+    /// previous plan's inputs shifted as in Theorem 6 with the states they predict (their
+    /// rollout from `pred`), plus the previous correction, and `x_0 = xs`. Only the first
+    /// defect carries the disturbance; a rollout from `xs` instead would carry it, amplified,
+    /// into every node (multiple shooting accepts the infeasible start, and the certified
+    /// candidate stays the cheaper admissible one of the re-anchored shift and the guesses (24)).
+    fn warm_solve(&mut self, xs: &State, pred: &State, nominal: bool) -> SqpReport {
         let cap = if self.settings.real_time {
             1
         } else {
             self.settings.warm_max_iterations
         };
         if nominal {
-            let predict = self.settings.warm_start_prediction && self.have_corr;
-            self.guess_u.copy_from_slice(&self.cand_u);
-            self.guess_x.copy_from_slice(&self.cand_x);
-            if predict {
-                for (g, c) in self.guess_u.iter_mut().zip(&self.corr_u) {
-                    *g += c;
-                }
-                for (g, c) in self.guess_x.iter_mut().zip(&self.corr_x) {
-                    *g += c;
-                }
-            }
-            let multipliers = if predict {
-                WarmMultipliers::Predicted
-            } else {
-                WarmMultipliers::Shifted
-            };
-            self.solver
-                .run(xs, &self.guess_u, Some(&self.guess_x), cap, multipliers)
+            self.base_u.copy_from_slice(&self.cand_u);
+            self.base_x.copy_from_slice(&self.cand_x);
         } else {
-            // re-anchored: the previous plan's inputs shifted as in Theorem 6, rolled out from the
-            // measured state, and its multipliers shifted
-            let mut g = std::mem::take(&mut self.guess_u);
-            self.shift_plan_into(&mut g);
-            self.guess_u = g;
-            self.solver
-                .run(xs, &self.guess_u, None, cap, WarmMultipliers::Shifted)
+            let mut b = std::mem::take(&mut self.base_u);
+            self.shift_plan_into(&mut b);
+            self.base_u = b;
+            let model = *self.ocp.model();
+            self.base_x[0] = *pred;
+            for k in 0..self.base_u.len() {
+                self.base_x[k + 1] = model.f(&self.base_x[k], &self.base_u[k]);
+            }
         }
+        let predict = self.settings.warm_start_prediction && self.have_corr;
+        self.guess_u.copy_from_slice(&self.base_u);
+        self.guess_x.copy_from_slice(&self.base_x);
+        if predict {
+            for (g, c) in self.guess_u.iter_mut().zip(&self.corr_u) {
+                *g += c;
+            }
+            for (g, c) in self.guess_x.iter_mut().zip(&self.corr_x) {
+                *g += c;
+            }
+        }
+        let multipliers = if predict {
+            WarmMultipliers::Predicted
+        } else {
+            WarmMultipliers::Shifted
+        };
+        self.solver
+            .run(xs, &self.guess_u, Some(&self.guess_x), cap, multipliers)
     }
 
     /// Apply the SQP result if it is admissible and cheaper than the candidate (or converged and
@@ -1070,19 +1082,20 @@ impl Controller {
         let acceptable = rep.status == SqpStatus::Converged || corrected;
         let use_sqp = admissible(&e, self.settings.accept_tolerance)
             && (e.cost < cand.cost || (acceptable && e.cost <= cand.cost));
-        // the correction of this step predicts the next one (only from a converged nominal solve)
-        // (in real-time mode also from a corrected one-QP result, with its rollout as the states)
-        self.have_corr = nominal && use_sqp && acceptable;
+        // the correction of this step (result minus the warm start's base) predicts the next
+        // one (only from a converged solve; in real-time mode also from a corrected one-QP
+        // result, with its rollout as the states)
+        self.have_corr = use_sqp && acceptable;
         if self.have_corr {
-            for k in 0..self.cand_u.len() {
-                self.corr_u[k] = self.result_u[k] - self.cand_u[k];
+            for k in 0..self.base_u.len() {
+                self.corr_u[k] = self.result_u[k] - self.base_u[k];
             }
             let states = if corrected {
                 &self.trial_x[..]
             } else {
                 self.solver.states()
             };
-            for ((c, s), x) in self.corr_x.iter_mut().zip(states).zip(&self.cand_x) {
+            for ((c, s), x) in self.corr_x.iter_mut().zip(states).zip(&self.base_x) {
                 *c = s - x;
             }
         }

@@ -19,14 +19,27 @@
 //! linearized dynamics and g rows is solved instead; Clarabel's output is used as a step only
 //! when its status is `Solved` (or `AlmostSolved`).
 //!
+//! # The QP of an iteration
+//! Tried in this order, each taken only when it stands for the full QP:
+//! 1. the active-set QP ([`SqpSettings::active_set_qp`]): the rows predicted active by the
+//!    current multipliers as equalities, solved by Clarabel at its initial point (one
+//!    factorization), taken if its solution is a KKT point of the full QP;
+//! 2. the screened QP ([`SqpSettings::screen_qp`]): without the rows of g ∈ C, X and E, taken if
+//!    every omitted row holds with a margin;
+//! 3. the full QP, then the elastic QP if the full one is infeasible or fails.
+//!
+//! A shortcut whose rows (a subset of the full QP's) are infeasible proves the full QP
+//! infeasible: the elastic QP is solved next. This is the case at rest near x*, where the
+//! linearized nonholonomic model cannot reach x* exactly.
+//!
 //! # Termination
 //! Converged when the scaled stationarity `||∇J + A^T z||_inf / max(1, ||∇J||_inf)` and the
 //! complementarity are below [`SqpSettings::kkt_tolerance`] and the constraint violation is below
 //! [`SqpSettings::feasibility_tolerance`]. Otherwise the status says why it stopped.
 //!
 //! # Allocation
-//! All buffers and the two Clarabel solvers (normal and elastic) are created once per problem
-//! shape; each iteration refills them with `update_P/q/A/b` (presolve off, structural zeros
+//! All buffers and the four Clarabel solvers (full, elastic, screened and active-set) are
+//! created once per problem shape; each iteration refills them with `update_P/q/A/b` (presolve off, structural zeros
 //! kept), so a solve does not allocate in the SQP loop.
 
 mod constraints;
@@ -39,7 +52,8 @@ use self::constraints::StageEval;
 use self::hessian::HESSIAN_BANDWIDTH;
 use self::layout::Layout;
 use self::qp::{
-    clarabel_settings, copy_into_elastic, prebuild, solve_qp, Qp, QpOutcome, Screened, StageSlots,
+    clarabel_settings, copy_into_elastic, prebuild, solve_qp, ActiveSet, Qp, QpOutcome, Screened,
+    StageSlots, ACTIVE_SET_RESIDUAL,
 };
 use crate::cost::CostEval;
 use crate::model::{Input, State};
@@ -121,6 +135,15 @@ pub struct SqpSettings {
     /// system, about half the time per QP along the closed loops of Section VI. Off while
     /// [`FaultInjection`] injects faults (so their count is that of the full QPs).
     pub screen_qp: bool,
+    /// Try the active-set QP first (default true; only with `screen_qp`): the screened QP with
+    /// the rows predicted active (positive multiplier, as for the augmentation) as equalities and
+    /// the other inequality rows dropped, which Clarabel solves at its initial point (one
+    /// factorization) instead of by interior-point iterations. Its solution is taken only if it
+    /// satisfies the KKT conditions of the full QP: every active row's multiplier nonnegative and
+    /// every other linearized row of the full QP satisfied. It is then the full QP's solution (a
+    /// convex QP's KKT point is its minimizer); otherwise the screened QP is tried. Along smooth
+    /// closed loops the active set changes rarely from one QP to the next.
+    pub active_set_qp: bool,
     /// Print one line per SQP iteration to stderr (cost, violation, KKT residual, step length,
     /// merit parameter). Default false.
     pub verbose: bool,
@@ -154,6 +177,7 @@ impl Default for SqpSettings {
             elastic_weight: 1e3,
             faults: FaultInjection::default(),
             screen_qp: true,
+            active_set_qp: true,
             verbose: false,
         }
     }
@@ -257,6 +281,8 @@ pub struct SqpReport {
     pub qp_iterations: usize,
     /// Elastic QPs solved.
     pub elastic_qps: usize,
+    /// Iterations whose step came from the active-set QP ([`SqpSettings::active_set_qp`]).
+    pub active_set_qps: usize,
     /// Scaled KKT residual at the returned iterate.
     pub kkt_residual: f64,
     /// Largest constraint violation at the returned iterate (multiple-shooting form).
@@ -276,6 +302,7 @@ impl SqpReport {
             iterations: 0,
             qp_iterations: 0,
             elastic_qps: 0,
+            active_set_qps: 0,
             kkt_residual: f64::INFINITY,
             max_violation,
             cost,
@@ -294,6 +321,8 @@ pub struct SqpSolver {
     eqp: Qp,
     /// The screened QP (see [`SqpSettings::screen_qp`]).
     screened: Screened,
+    /// The active-set QP (see [`SqpSettings::active_set_qp`]).
+    active_qp: ActiveSet,
     // iterate and trial point
     w: Vec<f64>,
     w_trial: Vec<f64>,
@@ -338,6 +367,19 @@ enum QpUsed {
     Elastic,
     /// The screened QP, standing for the full one.
     Screened,
+    /// The active-set QP, standing for the full one.
+    ActiveSet,
+}
+
+/// What a QP shortcut (the active-set or the screened QP) found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Shortcut {
+    /// Its solution solves the full QP.
+    Taken,
+    /// It does not stand for the full QP: the next QP is solved.
+    Missed,
+    /// Its rows (a subset of the full QP's) are infeasible, hence the full QP's too.
+    Infeasible,
 }
 
 /// The fault injection of [`FaultInjection::qp_failure_period`]: counts the QPs of a solve.
@@ -386,8 +428,9 @@ impl SqpSolver {
                 .for_each(|v| *v = true);
         }
         let mut screened = Screened::new(&qp, lay.n_eq, |r| input_rows[r]);
+        let mut active_qp = ActiveSet::new(&screened, lay.n_eq);
         let (mut qp, mut eqp) = (qp, eqp);
-        for q in [&mut qp, &mut eqp, &mut screened.qp] {
+        for q in [&mut qp, &mut eqp, &mut screened.qp, &mut active_qp.qp] {
             prebuild(q);
         }
         let rows = lay.rows();
@@ -426,6 +469,7 @@ impl SqpSolver {
             settings,
             slots,
             screened,
+            active_qp,
             qp,
             eqp,
             w: vec![0.0; lay.n],
@@ -613,6 +657,7 @@ impl SqpSolver {
             iterations: 0,
             qp_iterations: 0,
             elastic_qps: 0,
+            active_set_qps: 0,
             kkt_residual: f64::INFINITY,
             max_violation: f64::INFINITY,
             cost: f64::INFINITY,
@@ -639,7 +684,7 @@ impl SqpSolver {
             // QP subproblem (the elastic QP if the normal one fails)
             self.fill_qp(exact && have_multipliers);
             report.iterations += 1;
-            let used = match self.solve_subproblem(&mut report, &mut faults) {
+            let used = match self.solve_subproblem(&mut report, &mut faults, have_multipliers) {
                 Ok(used) => used,
                 Err(status) => {
                     report.status = status;
@@ -759,11 +804,27 @@ impl SqpSolver {
         &mut self,
         report: &mut SqpReport,
         faults: &mut FaultCounter,
+        have_multipliers: bool,
     ) -> Result<QpUsed, SqpStatus> {
-        if self.settings.screen_qp && faults.period == 0 && self.screen(report) {
-            return Ok(QpUsed::Screened);
+        let shortcuts = self.settings.screen_qp && faults.period == 0;
+        let mut shortcut = Shortcut::Missed;
+        if shortcuts && self.settings.active_set_qp && have_multipliers {
+            shortcut = self.solve_active_set(report);
+            if shortcut == Shortcut::Taken {
+                report.active_set_qps += 1;
+                return Ok(QpUsed::ActiveSet);
+            }
         }
-        let outcome = if faults.next_fails() {
+        if shortcuts && shortcut == Shortcut::Missed {
+            shortcut = self.screen(report);
+            if shortcut == Shortcut::Taken {
+                return Ok(QpUsed::Screened);
+            }
+        }
+        // a QP with a subset of the rows infeasible: so is the full QP
+        let outcome = if shortcut == Shortcut::Infeasible {
+            (QpOutcome::Infeasible, 0)
+        } else if faults.next_fails() {
             (QpOutcome::Failed, 0)
         } else {
             solve_qp(&mut self.qp)
@@ -792,22 +853,24 @@ impl SqpSolver {
     /// Solve the screened QP; true if its solution stands for the full QP's: no row predicted
     /// active is omitted, it solved, and every omitted linearized row `c_r + A_r d <= 0` holds
     /// with slack [`SCREEN_MARGIN`] at its solution.
-    fn screen(&mut self, report: &mut SqpReport) -> bool {
+    fn screen(&mut self, report: &mut SqpReport) -> Shortcut {
         if self.aug_rows.iter().any(|&r| !self.screened.kept[r]) {
-            return false;
+            return Shortcut::Missed;
         }
         self.screened.fill_from(&self.qp);
         let (outcome, iterations) = solve_qp(&mut self.screened.qp);
         report.qp_iterations += iterations;
-        if outcome != QpOutcome::Solved {
-            return false;
+        match outcome {
+            QpOutcome::Solved => {}
+            QpOutcome::Infeasible => return Shortcut::Infeasible,
+            QpOutcome::Failed => return Shortcut::Missed,
         }
         let Some(solver) = self.screened.qp.solver.as_ref() else {
-            return false;
+            return Shortcut::Missed;
         };
         let x = &solver.solution.x;
         let pat = &self.qp.a_pat;
-        (self.lay.n_eq..self.lay.rows())
+        let holds = (self.lay.n_eq..self.lay.rows())
             .filter(|&r| !self.screened.kept[r])
             .all(|r| {
                 let (s0, s1) = self.ineq_slots[r];
@@ -816,7 +879,91 @@ impl SqpSolver {
                     v += self.qp.a_slots[a] * x[pat.cols[a]];
                 }
                 v <= -SCREEN_MARGIN
-            })
+            });
+        if holds {
+            Shortcut::Taken
+        } else {
+            Shortcut::Missed
+        }
+    }
+
+    /// Solve the active-set QP with the rows predicted active by the current multipliers (above
+    /// [`ACTIVE_MULTIPLIER_REL`] of the largest, as for the augmentation); true if its solution
+    /// satisfies the KKT conditions of the full QP (every active row's multiplier `>= 0`, every
+    /// other linearized row `c_r + A_r d <= 0`), so that it is the full QP's solution, and its
+    /// own rows hold to [`ACTIVE_SET_RESIDUAL`]. False without trying if a row predicted active
+    /// is not one of the screened QP's. Uses `ad` as scratch.
+    fn solve_active_set(&mut self, report: &mut SqpReport) -> Shortcut {
+        let zmax = self.z[self.lay.n_eq..]
+            .iter()
+            .fold(1.0_f64, |m, v| m.max(*v));
+        let threshold = ACTIVE_MULTIPLIER_REL * zmax;
+        if (self.lay.n_eq..self.lay.rows()).any(|r| self.z[r] > threshold && !self.screened.kept[r])
+        {
+            return Shortcut::Missed;
+        }
+        for (i, &r) in self.screened.rows.iter().enumerate() {
+            self.active_qp.active[i] = r >= self.lay.n_eq && self.z[r] > threshold;
+        }
+        let mut outcome = self.solve_active_set_qp(report);
+        if outcome == QpOutcome::Infeasible && self.active_qp.active.iter().any(|&a| a) {
+            // infeasible with the predicted active rows: try the equality rows alone, whose
+            // infeasibility is the full QP's
+            self.active_qp.active.iter_mut().for_each(|a| *a = false);
+            outcome = self.solve_active_set_qp(report);
+        }
+        match outcome {
+            QpOutcome::Solved if self.active_set_is_kkt() => Shortcut::Taken,
+            QpOutcome::Infeasible => Shortcut::Infeasible,
+            _ => Shortcut::Missed,
+        }
+    }
+
+    /// Fill and solve the active-set QP with the current active set.
+    fn solve_active_set_qp(&mut self, report: &mut SqpReport) -> QpOutcome {
+        self.active_qp.fill_from(&self.qp, &self.screened);
+        let (outcome, iterations) = solve_qp(&mut self.active_qp.qp);
+        report.qp_iterations += iterations;
+        outcome
+    }
+
+    /// Whether the solved active-set QP's solution is a KKT point of the full QP (see
+    /// [`SqpSolver::solve_active_set`]).
+    fn active_set_is_kkt(&mut self) -> bool {
+        let Some(solver) = self.active_qp.qp.solver.as_ref() else {
+            return false;
+        };
+        let (x, z) = (&solver.solution.x, &solver.solution.z);
+        let active = &self.active_qp.active;
+        if self
+            .screened
+            .rows
+            .iter()
+            .enumerate()
+            .any(|(i, _)| active[i] && z[i] < 0.0)
+        {
+            return false;
+        }
+        // c + A d of every row of the full QP
+        let pat = &self.qp.a_pat;
+        let rows = self.lay.rows();
+        self.ad[..rows].copy_from_slice(&self.cons[..rows]);
+        for (s, &v) in self.qp.a_slots.iter().enumerate() {
+            if pat.rows[s] < rows {
+                self.ad[pat.rows[s]] += v * x[pat.cols[s]];
+            }
+        }
+        for (i, &r) in self.screened.rows.iter().enumerate() {
+            if i < self.lay.n_eq || active[i] {
+                if self.ad[r].abs() > ACTIVE_SET_RESIDUAL {
+                    return false;
+                }
+                // an active row is checked here, not below
+                self.ad[r] = f64::NEG_INFINITY;
+            }
+        }
+        // every inequality row outside the active set holds
+        self.ad[self.lay.n_eq..rows].iter().all(|&v| v <= 0.0)
     }
 
     /// Copy the step and the multipliers of the solved QP (those of omitted rows are zero for
@@ -829,6 +976,7 @@ impl SqpSolver {
             QpUsed::Normal => &self.qp,
             QpUsed::Elastic => &self.eqp,
             QpUsed::Screened => &self.screened.qp,
+            QpUsed::ActiveSet => &self.active_qp.qp,
         };
         let zmax = match qp.solver.as_ref() {
             Some(solver) => {
@@ -838,6 +986,16 @@ impl SqpSolver {
                     self.z.iter_mut().for_each(|v| *v = 0.0);
                     for (i, &r) in self.screened.rows.iter().enumerate() {
                         self.z[r] = sol.z[i];
+                    }
+                    sol.z.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+                } else if used == QpUsed::ActiveSet {
+                    // the multipliers of the rows outside the active set are zero
+                    self.z.iter_mut().for_each(|v| *v = 0.0);
+                    let active = &self.active_qp.active;
+                    for (i, &r) in self.screened.rows.iter().enumerate() {
+                        if i < self.lay.n_eq || active[i] {
+                            self.z[r] = sol.z[i];
+                        }
                     }
                     sol.z.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
                 } else {
@@ -923,3 +1081,6 @@ impl SqpSolver {
         self.states[m] = self.lay.state(&self.w, m);
     }
 }
+
+#[cfg(test)]
+mod tests;

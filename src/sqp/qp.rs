@@ -154,6 +154,92 @@ impl Screened {
     }
 }
 
+/// Clarabel's static regularization of the active-set QP (its default is 1e-8). Every row of
+/// that QP is an equality, so the regularization is the only error of its solution that the
+/// iterative refinement has to remove; at 1e-8 the refinement stagnates near x* (degenerate
+/// KKT systems) with the linearized rows off by 3e-11, which stalls the SQP's line search at
+/// costs of 1e-8. At 1e-12 the rows hold to 1e-21 there; at 1e-14 the factorization itself
+/// loses accuracy. The solution is checked against [`ACTIVE_SET_RESIDUAL`] either way.
+pub(super) const ACTIVE_SET_REGULARIZATION: f64 = 1e-12;
+
+/// Largest residual of a row of the active-set QP (an equality row or an active row; in the
+/// row's units: m, rad, m/s) for its solution to be taken; otherwise the screened QP is solved.
+pub(super) const ACTIVE_SET_RESIDUAL: f64 = 1e-12;
+
+/// The active-set QP: the screened QP's pattern with every row an equality (Clarabel's zero
+/// cone): the equality rows and the inequality rows of the predicted active set with their data,
+/// the other rows zeroed (a zero row is `0 = 0` with multiplier 0; the pattern stays, so the
+/// solver is built once). Its solution solves the normal QP when it satisfies the KKT
+/// conditions of the inequality QP: every active row's multiplier is nonnegative and every other
+/// linearized row of the normal QP holds at it. Clarabel then solves it at its initial point
+/// (one factorization with iterative refinement) instead of by interior-point iterations.
+pub(super) struct ActiveSet {
+    pub(super) qp: Qp,
+    /// Whether each row of the screened QP (hence of this QP) is in the active set.
+    pub(super) active: Vec<bool>,
+    /// Equality rows (always kept).
+    n_eq: usize,
+}
+
+impl ActiveSet {
+    /// Build from the screened QP.
+    pub(super) fn new(screened: &Screened, n_eq: usize) -> Self {
+        let mut qp = Qp {
+            n: screened.qp.n,
+            rows: screened.qp.rows,
+            a_pat: screened.qp.a_pat.clone(),
+            p_pat: screened.qp.p_pat.clone(),
+            a_slots: screened.qp.a_slots.clone(),
+            p_slots: screened.qp.p_slots.clone(),
+            a_nz: screened.qp.a_nz.clone(),
+            p_nz: screened.qp.p_nz.clone(),
+            q: screened.qp.q.clone(),
+            b: vec![0.0; screened.qp.rows],
+            cones: vec![SupportedConeT::ZeroConeT(screened.qp.rows)],
+            solver: None,
+            settings: screened.qp.settings.clone(),
+        };
+        // the solution is the initial point of Clarabel's iteration: refined, it meets the
+        // tolerances at once (without refinement two more iterations); refined until the
+        // refinement stagnates (no absolute or relative target), so that the linearized rows
+        // hold to rounding and not only to Clarabel's default 1e-12 (the SQP's feasibility
+        // floor near x*, where the costs are 1e-8 and smaller)
+        qp.settings.iterative_refinement_enable = true;
+        qp.settings.iterative_refinement_abstol = 0.0;
+        qp.settings.iterative_refinement_reltol = 0.0;
+        qp.settings.static_regularization_constant = ACTIVE_SET_REGULARIZATION;
+        Self {
+            active: vec![false; qp.rows],
+            qp,
+            n_eq,
+        }
+    }
+
+    /// Copy the filled normal QP's data through the screened QP's row and slot maps, keeping
+    /// the rows of the active set and zeroing the other inequality rows.
+    pub(super) fn fill_from(&mut self, full: &Qp, screened: &Screened) {
+        self.qp.p_slots.copy_from_slice(&full.p_slots);
+        self.qp.p_nz.copy_from_slice(&full.p_nz);
+        self.qp.q.copy_from_slice(&full.q);
+        for (i, &s) in screened.a_slots.iter().enumerate() {
+            let r = self.qp.a_pat.rows[i];
+            self.qp.a_slots[i] = if r < self.n_eq || self.active[r] {
+                full.a_slots[s]
+            } else {
+                0.0
+            };
+        }
+        for (i, &r) in screened.rows.iter().enumerate() {
+            self.qp.b[i] = if i < self.n_eq || self.active[i] {
+                full.b[r]
+            } else {
+                0.0
+            };
+        }
+        scatter(&self.qp.a_pat, &self.qp.a_slots, &mut self.qp.a_nz);
+    }
+}
+
 /// Scatter slot values into CSC order.
 pub(super) fn scatter(pat: &Pattern, slots: &[f64], nz: &mut [f64]) {
     for (s, &v) in slots.iter().enumerate() {

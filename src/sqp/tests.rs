@@ -1,0 +1,194 @@
+//! The active-set QP against the full QP solved by Clarabel's interior-point method, at the
+//! same SQP iterates (independent solves of the same QP).
+
+use super::*;
+use crate::controller::{Controller, ControllerSettings};
+use crate::ocp::OcpSpec;
+use std::f64::consts::{FRAC_PI_2, PI};
+
+/// Iterates along the Section VI closed loops (the plans of a converged controller), disturbed
+/// by seeded noise of size `sigma` so that the QP step is not zero.
+fn loop_plans(n: usize, sigma: f64) -> Vec<(State, Vec<Input>, Vec<State>)> {
+    let mut ctrl = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+    let mut out = Vec::new();
+    let mut seed = 0x51u64;
+    let mut noise = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * sigma
+    };
+    for x0 in [
+        State::new(-1.5, 1.5, FRAC_PI_2),
+        State::new(-1.5, -1.5, PI),
+        State::new(1.5, -1.5, 0.0),
+    ] {
+        ctrl.reset();
+        let mut x = x0;
+        for _ in 0..40 {
+            let u = ctrl.step(&x).unwrap();
+            let (pu, px) = ctrl.plan().unwrap();
+            let mut pu = pu.to_vec();
+            for v in pu.iter_mut() {
+                *v += Input::new(noise(), noise());
+            }
+            out.push((px[0], pu, px.to_vec()));
+            x = ctrl.ocp().model().f(&x, &u);
+        }
+    }
+    out
+}
+
+#[test]
+fn active_set_qp_step_is_the_interior_point_step_of_the_full_qp() {
+    for n in [1, 5] {
+        let ocp = Ocp::new(OcpSpec::paper(n)).unwrap();
+        let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+        let (mut taken, mut compared) = (0, 0);
+        let (mut worst_d, mut worst_stationarity) = (0.0_f64, 0.0_f64);
+        for (x0, inputs, states) in loop_plans(n, 1e-3) {
+            // one SQP iteration from the plan gives the multipliers that predict the active set
+            solver.run(&x0, &inputs, Some(&states), 1, WarmMultipliers::Zero);
+            let exact = solver.settings.hessian != HessianMode::GaussNewton;
+            solver.evaluate(true, exact);
+            solver.fill_qp(exact);
+            let mut report = SqpReport::not_run(0.0, 0.0);
+            let shortcut = solver.solve_active_set(&mut report);
+            compared += 1;
+            if shortcut != Shortcut::Taken {
+                continue;
+            }
+            taken += 1;
+            let d_active: Vec<f64> =
+                solver.active_qp.qp.solver.as_ref().unwrap().solution.x[..solver.lay.n].to_vec();
+            // the multipliers of the active-set QP, as rows of the full QP (zero elsewhere)
+            let z_active = solver
+                .active_qp
+                .qp
+                .solver
+                .as_ref()
+                .unwrap()
+                .solution
+                .z
+                .clone();
+            let mut z = vec![0.0; solver.lay.rows()];
+            for (i, &r) in solver.screened.rows.iter().enumerate() {
+                z[r] = z_active[i];
+            }
+            let (outcome, _) = solve_qp(&mut solver.qp);
+            assert_eq!(outcome, QpOutcome::Solved);
+            let d_full = solver.qp.solver.as_ref().unwrap().solution.x[..solver.lay.n].to_vec();
+            let qp = &solver.qp;
+            let (n_eq, rows) = (solver.lay.n_eq, solver.lay.rows());
+            let objective = |d: &[f64]| {
+                let mut o: f64 = qp.q.iter().zip(d).map(|(a, b)| a * b).sum();
+                for (s, &v) in qp.p_slots.iter().enumerate() {
+                    let (r, c) = (qp.p_pat.rows[s], qp.p_pat.cols[s]);
+                    o += if r == c {
+                        0.5 * v * d[r] * d[r]
+                    } else {
+                        v * d[r] * d[c]
+                    };
+                }
+                o
+            };
+            let residual = |d: &[f64]| {
+                let mut h = solver.cons.clone();
+                for (s, &v) in qp.a_slots.iter().enumerate() {
+                    h[qp.a_pat.rows[s]] += v * d[qp.a_pat.cols[s]];
+                }
+                h
+            };
+            // KKT conditions of the full QP at the active-set solution, computed here
+            let h = residual(&d_active);
+            let primal = h[..n_eq]
+                .iter()
+                .fold(0.0_f64, |m, v| m.max(v.abs()))
+                .max(h[n_eq..].iter().fold(0.0_f64, |m, v| m.max(*v)));
+            assert!(primal <= 1e-12, "N={n}: primal residual {primal:e}");
+            for r in n_eq..rows {
+                assert!(z[r] >= 0.0, "N={n}: row {r} multiplier {}", z[r]);
+                assert!(
+                    (z[r] * h[r]).abs() <= 1e-14 * (1.0 + z[r].abs()),
+                    "N={n}: row {r} complementarity {:e}",
+                    z[r] * h[r]
+                );
+            }
+            // stationarity P d + q + A' z = 0 (P stored as its upper triangle), relative to the
+            // size of its terms
+            let mut g = qp.q.clone();
+            let mut size: Vec<f64> = qp.q.iter().map(|v| v.abs()).collect();
+            let mut add = |i: usize, v: f64, g: &mut Vec<f64>| {
+                g[i] += v;
+                size[i] += v.abs();
+            };
+            for (s, &v) in qp.p_slots.iter().enumerate() {
+                let (r, c) = (qp.p_pat.rows[s], qp.p_pat.cols[s]);
+                add(r, v * d_active[c], &mut g);
+                if r != c {
+                    add(c, v * d_active[r], &mut g);
+                }
+            }
+            for (s, &v) in qp.a_slots.iter().enumerate() {
+                add(qp.a_pat.cols[s], v * z[qp.a_pat.rows[s]], &mut g);
+            }
+            let scale = size.iter().fold(1e-12_f64, |m, v| m.max(*v));
+            let stationarity = g.iter().fold(0.0_f64, |m, v| m.max(v.abs())) / scale;
+            worst_stationarity = worst_stationarity.max(stationarity);
+            assert!(
+                stationarity <= 1e-8,
+                "N={n}: relative stationarity {stationarity:e}"
+            );
+            // no worse than the interior-point solution, up to what its own violation buys:
+            // at the optimum, obj* >= obj(d) - sum |z*| viol(d) for any d
+            let h_full = residual(&d_full);
+            let viol_full = h_full[..n_eq]
+                .iter()
+                .map(|v| v.abs())
+                .chain(h_full[n_eq..].iter().map(|v| v.max(0.0)))
+                .fold(0.0_f64, f64::max);
+            let z_l1: f64 = z.iter().map(|v| v.abs()).sum();
+            let (o_active, o_full) = (objective(&d_active), objective(&d_full));
+            let slack = z_l1 * viol_full + 1e-14 * (1.0 + o_full.abs());
+            worst_d = worst_d.max(o_active - o_full);
+            assert!(
+                o_active <= o_full + slack,
+                "N={n}: active-set objective {o_active:e} above the interior point's {o_full:e}"
+            );
+        }
+        // the prediction from one iteration's multipliers holds at most iterates
+        assert!(
+            taken * 10 >= compared * 7,
+            "N={n}: active-set QP taken at {taken} of {compared} iterates"
+        );
+        eprintln!(
+            "N={n}: taken {taken}/{compared}, largest objective excess over the interior point \
+             {worst_d:e}, largest relative stationarity {worst_stationarity:e}"
+        );
+    }
+}
+
+#[test]
+fn active_set_qp_rejects_a_wrong_active_set() {
+    // predicting every U and D row active (nonsense along the loops) must not be taken: the
+    // multipliers of the rows that are not active come out negative, or their rows are violated
+    let n = 5;
+    let ocp = Ocp::new(OcpSpec::paper(n)).unwrap();
+    let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+    let mut rejected = 0;
+    let plans = loop_plans(n, 1e-3);
+    for (x0, inputs, states) in &plans {
+        solver.run(x0, inputs, Some(states), 1, WarmMultipliers::Zero);
+        solver.evaluate(true, true);
+        solver.fill_qp(true);
+        for (i, &r) in solver.screened.rows.iter().enumerate() {
+            solver.active_qp.active[i] = r >= solver.lay.n_eq;
+        }
+        let mut report = SqpReport::not_run(0.0, 0.0);
+        let outcome = solver.solve_active_set_qp(&mut report);
+        if outcome != QpOutcome::Solved || !solver.active_set_is_kkt() {
+            rejected += 1;
+        }
+    }
+    assert_eq!(rejected, plans.len());
+}

@@ -1,7 +1,9 @@
 //! Solver timings (criterion): one model + Jacobian evaluation, one SQP iteration (one QP
 //! subproblem with its evaluation), one cold multistart solve, and one warm closed-loop step
-//! along the closed loops of Section VI, for N in {1, 5, 10, 20}; the cold solve also with the
-//! multistart on two threads (N = 1, 5). Inputs are fixed (seeded). Each cold-solve iteration
+//! along the closed loops of Section VI (noise-free, under state noise of standard deviation
+//! 1e-3, and in the certified real-time mode), for N in {1, 5, 10, 20}; the cold solve also with
+//! the multistart on two threads (N = 1, 5). Criterion reports means; the distributions
+//! (median, p90, p99, max) come from `cargo bench --bench warm_step_distribution`. Inputs are fixed (seeded). Each cold-solve iteration
 //! solves the three Section VI starts, so one solve takes a third of the reported time.
 //!
 //! Run with `cargo bench`; the README lists the figures measured on the project machine.
@@ -96,11 +98,20 @@ fn cold_solve_two_threads(c: &mut Criterion) {
     g.finish();
 }
 
-fn warm_step(c: &mut Criterion) {
-    let mut g = c.benchmark_group("warm_step_paper_loops");
+/// One warm closed-loop step along the three Section VI loops (60 steps each, repeated), with
+/// `settings` and seeded state noise of size `sigma` after every step (projected back onto C).
+fn warm_loops(c: &mut Criterion, group: &str, settings: ControllerSettings, sigma: f64) {
+    let mut g = c.benchmark_group(group);
     g.sample_size(20);
     for n in HORIZONS {
-        let mut ctrl = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+        let mut ctrl = Controller::new(OcpSpec::paper(n), settings).unwrap();
+        let mut seed = 0x5eed_u64;
+        let mut noise = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * sigma
+        };
         g.bench_with_input(BenchmarkId::from_parameter(n), &n, |b, _| {
             // time only warm steps: run the three closed loops (60 steps each) repeatedly,
             // excluding each loop's first (cold) step
@@ -118,6 +129,12 @@ fn warm_step(c: &mut Criterion) {
                             let u = ctrl.step(black_box(&x)).unwrap();
                             total += t.elapsed();
                             x = ctrl.ocp().model().f(&x, &u);
+                            if sigma > 0.0 {
+                                x += State::new(noise(), noise(), noise());
+                                let p = ctrl.ocp().workspace().nearest_point(&x.xy());
+                                x[0] = p[0];
+                                x[1] = p[1];
+                            }
                             done += 1;
                             if done == iters {
                                 break 'outer;
@@ -132,12 +149,42 @@ fn warm_step(c: &mut Criterion) {
     g.finish();
 }
 
+fn warm_step(c: &mut Criterion) {
+    warm_loops(
+        c,
+        "warm_step_paper_loops",
+        ControllerSettings::default(),
+        0.0,
+    );
+}
+
+fn warm_step_noisy(c: &mut Criterion) {
+    // uniform noise of half-width 1.7e-3 (standard deviation 1e-3)
+    let sigma = 1e-3 * 3f64.sqrt();
+    warm_loops(
+        c,
+        "warm_step_noisy_paper_loops",
+        ControllerSettings::default(),
+        sigma,
+    );
+}
+
+fn warm_step_real_time(c: &mut Criterion) {
+    let settings = ControllerSettings {
+        real_time: true,
+        ..ControllerSettings::default()
+    };
+    warm_loops(c, "warm_step_real_time_paper_loops", settings, 0.0);
+}
+
 criterion_group!(
     benches,
     model,
     sqp_iteration,
     cold_solve,
     cold_solve_two_threads,
-    warm_step
+    warm_step,
+    warm_step_noisy,
+    warm_step_real_time
 );
 criterion_main!(benches);

@@ -29,8 +29,11 @@ pub struct Config {
 /// The statistics of the warm steps of one configuration.
 #[derive(Debug, Clone)]
 pub struct Stats {
-    /// Step times in microseconds, sorted.
+    /// Step times in microseconds (wall clock), sorted.
     pub times: Vec<f64>,
+    /// The same steps' CPU time of the calling thread in microseconds, sorted: without the time
+    /// the thread was descheduled, which dominates the wall-clock tail on a loaded machine.
+    pub cpu_times: Vec<f64>,
     pub sqp_iterations: usize,
     pub qp_iterations: usize,
     pub qps: usize,
@@ -43,6 +46,17 @@ pub struct Stats {
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     let i = ((sorted.len() - 1) as f64 * p).round() as usize;
     sorted[i]
+}
+
+/// CPU time of the calling thread in seconds (`CLOCK_THREAD_CPUTIME_ID`).
+fn thread_cpu_time() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid timespec to write into; the clock id is a constant of libc
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
 /// A seeded standard normal (SplitMix64 and Box-Muller).
@@ -78,6 +92,7 @@ pub fn run(cfg: Config, far: f64) -> Result<(Stats, Stats), tmpc::Error> {
     let target = *ctrl.ocp().target();
     let empty = || Stats {
         times: Vec::new(),
+        cpu_times: Vec::new(),
         sqp_iterations: 0,
         qp_iterations: 0,
         qps: 0,
@@ -93,7 +108,9 @@ pub fn run(cfg: Config, far: f64) -> Result<(Stats, Stats), tmpc::Error> {
             let mut x = x0;
             let mut prev: Option<(f64, f64)> = None;
             for k in 0..60 {
+                let cpu = thread_cpu_time();
                 let r = ctrl.step_report(&x)?;
+                let cpu = thread_cpu_time() - cpu;
                 let l = ctrl.ocp().cost().l(&x, &r.input);
                 // (25) along noise-free loops: V(x_{k+1}) <= V(x_k) - l(x_k, u_k)
                 let fails = cfg.noise == 0.0
@@ -108,6 +125,7 @@ pub fn run(cfg: Config, far: f64) -> Result<(Stats, Stats), tmpc::Error> {
                     };
                     for s in sinks.into_iter().flatten() {
                         s.times.push(r.solve_time.as_secs_f64() * 1e6);
+                        s.cpu_times.push(cpu * 1e6);
                         s.sqp_iterations += r.sqp.iterations;
                         s.qp_iterations += r.sqp.qp_iterations;
                         s.qps += r.sqp.iterations + r.sqp.elastic_qps;
@@ -135,12 +153,13 @@ pub fn run(cfg: Config, far: f64) -> Result<(Stats, Stats), tmpc::Error> {
     }
     for s in [&mut all, &mut distant] {
         s.times.sort_by(f64::total_cmp);
+        s.cpu_times.sort_by(f64::total_cmp);
     }
     Ok((all, distant))
 }
 
 /// The table header of [`row`].
-pub const HEADER: &str = "   N  steps  median µs   p90 µs   p99 µs   max µs  SQP it/step  IPM it/QP  active-set QPs  fallbacks  closed-loop cost  (25) fails";
+pub const HEADER: &str = "   N  steps  median µs   p90 µs   p99 µs   max µs   CPU median/p99/max µs  SQP it/step  IPM it/QP  active-set QPs  fallbacks  closed-loop cost  (25) fails";
 
 /// One table row.
 pub fn row(n: usize, s: &Stats) -> String {
@@ -152,8 +171,16 @@ pub fn row(n: usize, s: &Stats) -> String {
             percentile(&s.times, p)
         }
     };
+    let c = |p| {
+        if s.cpu_times.is_empty() {
+            f64::NAN
+        } else {
+            percentile(&s.cpu_times, p)
+        }
+    };
+    let cpu = format!("{:.0}/{:.0}/{:.0}", c(0.5), c(0.99), c(1.0));
     format!(
-        "{n:>4} {:>6} {:>10.0} {:>8.0} {:>8.0} {:>8.0} {:>12.2} {:>10.1} {:>14.0}% {:>10} {:>17.6} {:>11}",
+        "{n:>4} {:>6} {:>10.0} {:>8.0} {:>8.0} {:>8.0} {cpu:>23} {:>12.2} {:>10.1} {:>14.0}% {:>10} {:>17.6} {:>11}",
         s.times.len(),
         q(0.5),
         q(0.9),

@@ -1064,8 +1064,14 @@ impl Controller {
         } else {
             WarmMultipliers::Shifted
         };
+        // real-time: a QP proved infeasible by its shortcut ends the step (the candidate)
         self.solver
-            .run(xs, &self.guess_u, Some(&self.guess_x), cap, multipliers)
+            .set_elastic_after_shortcut(!self.settings.real_time);
+        let report = self
+            .solver
+            .run(xs, &self.guess_u, Some(&self.guess_x), cap, multipliers);
+        self.solver.set_elastic_after_shortcut(true);
+        report
     }
 
     /// Apply the SQP result if it is admissible and cheaper than the candidate (or converged and

@@ -1,6 +1,6 @@
 //! The warm step's shortcuts and starts: the active-set QP leaves the closed loops' values as
 //! the interior-point QPs give them; a QP whose equality rows are infeasible (the linearized
-//! nonholonomic model at rest cannot reach x* exactly) goes straight to the elastic QP; a
+//! nonholonomic model at rest cannot reach x* exactly) skips the interior-point QPs; a
 //! non-nominal step warm-started from the re-anchored plan needs no more SQP iterations away
 //! from x* than a nominal one. Counts, not times.
 
@@ -84,35 +84,42 @@ fn active_set_qp_keeps_the_closed_loop_values() {
 }
 
 #[test]
-fn infeasible_linearization_at_rest_goes_straight_to_the_elastic_qp() {
+fn infeasible_linearization_at_rest_skips_the_interior_point_qps() {
     // real-time mode at N = 10 from the parallel-parking start: the robot ends 5e-8 from x*,
     // where the linearized equality rows are infeasible by about 1e-8; the interior-point
     // method needed its 200-iteration cap twice per step there (416 iterations) before the
-    // elastic QP
-    let settings = ControllerSettings {
-        real_time: true,
-        ..ControllerSettings::default()
-    };
-    let mut ctrl = Controller::new(OcpSpec::paper(10), settings).unwrap();
-    let mut x = State::new(1.5, -1.5, 0.0);
-    let mut most = 0;
-    let mut elastic = 0;
-    for k in 0..60 {
-        let r = ctrl.step_report(&x).unwrap();
-        if k > 0 {
-            most = most.max(r.sqp.qp_iterations);
-            elastic += r.sqp.elastic_qps;
+    // elastic QP. Now the active-set QP proves the infeasibility: the converged controller goes
+    // on with the elastic QP, the real-time one applies its certified candidate.
+    use tmpc::SqpStatus;
+    for real_time in [true, false] {
+        let settings = ControllerSettings {
+            real_time,
+            ..ControllerSettings::default()
+        };
+        let mut ctrl = Controller::new(OcpSpec::paper(10), settings).unwrap();
+        let mut x = State::new(1.5, -1.5, 0.0);
+        let (mut most, mut elastic, mut infeasible) = (0, 0, 0);
+        for k in 0..60 {
+            let r = ctrl.step_report(&x).unwrap();
+            if k > 0 {
+                most = most.max(r.sqp.qp_iterations);
+                elastic += r.sqp.elastic_qps;
+                infeasible += usize::from(r.sqp.status == SqpStatus::InfeasibleSubproblem);
+            }
+            x = ctrl.ocp().model().f(&x, &r.input);
         }
-        x = ctrl.ocp().model().f(&x, &r.input);
+        if real_time {
+            assert!(
+                infeasible > 0,
+                "the case no longer reaches the infeasible linearization"
+            );
+            assert_eq!(elastic, 0, "real-time mode solved elastic QPs");
+        }
+        assert!(
+            most <= 60,
+            "real_time={real_time}: a warm step took {most} interior-point iterations"
+        );
     }
-    assert!(
-        elastic > 0,
-        "the case no longer reaches the infeasible linearization"
-    );
-    assert!(
-        most <= 60,
-        "a warm step took {most} interior-point iterations"
-    );
 }
 
 #[test]

@@ -87,6 +87,11 @@ pub(crate) const ACTIVE_MULTIPLIER_REL: f64 = 1e-6;
 /// at the solution of the screened QP for it to stand for the full QP.
 pub const SCREEN_MARGIN: f64 = 1e-6;
 
+/// How many times the active-set QP's active set is updated (rows with negative multipliers
+/// out, violated rows in) before the screened QP is solved instead. Each update is one more
+/// Clarabel solve at its initial point (one factorization).
+pub(crate) const ACTIVE_SET_UPDATES: usize = 3;
+
 /// Largest iteration cap ([`SqpSettings::max_iterations`], and the caps of
 /// [`crate::ControllerSettings`]: `multistart_iterations`, `warm_max_iterations`).
 pub const MAX_ITERATIONS: usize = 100_000;
@@ -356,6 +361,9 @@ pub struct SqpSolver {
     have_z_corr: bool,
     /// Wall-clock deadline of the current step (see [`SqpSolver::set_deadline`]).
     deadline: Option<Instant>,
+    /// Whether a QP proved infeasible by a shortcut is followed by the elastic QP (see
+    /// [`SqpSolver::set_elastic_after_shortcut`]).
+    elastic_after_shortcut: bool,
 }
 
 /// Which QP gave the step.
@@ -369,6 +377,17 @@ enum QpUsed {
     Screened,
     /// The active-set QP, standing for the full one.
     ActiveSet,
+}
+
+/// What [`SqpSolver::check_active_set`] found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ActiveSetCheck {
+    /// The solution is a KKT point of the full QP.
+    Kkt,
+    /// Not yet: the active set was updated.
+    Update,
+    /// Not a KKT point, and no update of the active set within the screened rows helps.
+    Fail,
 }
 
 /// What a QP shortcut (the active-set or the screened QP) found.
@@ -491,6 +510,7 @@ impl SqpSolver {
             aug_rows: Vec::with_capacity(rows),
             mu: 0.0,
             deadline: None,
+            elastic_after_shortcut: true,
             z_shift: vec![0.0; rows],
             have_solved: false,
             z_corr: vec![0.0; rows],
@@ -582,6 +602,14 @@ impl SqpSolver {
             }
         }
         Ok(())
+    }
+
+    /// Whether a QP that a shortcut proves infeasible is followed by the elastic QP (default
+    /// true). The controller's real-time mode turns it off: its one QP is then the shortcut, and
+    /// the step applies the certified candidate (an elastic step is a repair, not a certified
+    /// result, and near x* at N = 10 it cost 25 interior-point iterations per step).
+    pub(crate) fn set_elastic_after_shortcut(&mut self, on: bool) {
+        self.elastic_after_shortcut = on;
     }
 
     /// Stop every solve at `deadline` (besides [`SqpSettings::time_budget`]); the controller
@@ -822,6 +850,9 @@ impl SqpSolver {
             }
         }
         // a QP with a subset of the rows infeasible: so is the full QP
+        if shortcut == Shortcut::Infeasible && !self.elastic_after_shortcut {
+            return Err(SqpStatus::InfeasibleSubproblem);
+        }
         let outcome = if shortcut == Shortcut::Infeasible {
             (QpOutcome::Infeasible, 0)
         } else if faults.next_fails() {
@@ -891,8 +922,9 @@ impl SqpSolver {
     /// [`ACTIVE_MULTIPLIER_REL`] of the largest, as for the augmentation); true if its solution
     /// satisfies the KKT conditions of the full QP (every active row's multiplier `>= 0`, every
     /// other linearized row `c_r + A_r d <= 0`), so that it is the full QP's solution, and its
-    /// own rows hold to [`ACTIVE_SET_RESIDUAL`]. False without trying if a row predicted active
-    /// is not one of the screened QP's. Uses `ad` as scratch.
+    /// own rows hold to [`ACTIVE_SET_RESIDUAL`]; otherwise the active set is updated up to
+    /// [`ACTIVE_SET_UPDATES`] times within the screened rows ([`SqpSolver::check_active_set`]).
+    /// Missed without trying if a row predicted active is not one of the screened QP's.
     fn solve_active_set(&mut self, report: &mut SqpReport) -> Shortcut {
         let zmax = self.z[self.lay.n_eq..]
             .iter()
@@ -912,11 +944,21 @@ impl SqpSolver {
             self.active_qp.active.iter_mut().for_each(|a| *a = false);
             outcome = self.solve_active_set_qp(report);
         }
-        match outcome {
-            QpOutcome::Solved if self.active_set_is_kkt() => Shortcut::Taken,
-            QpOutcome::Infeasible => Shortcut::Infeasible,
-            _ => Shortcut::Missed,
+        for update in 0..=ACTIVE_SET_UPDATES {
+            match outcome {
+                QpOutcome::Solved => {}
+                QpOutcome::Infeasible if update == 0 => return Shortcut::Infeasible,
+                _ => return Shortcut::Missed,
+            }
+            match self.check_active_set() {
+                ActiveSetCheck::Kkt => return Shortcut::Taken,
+                ActiveSetCheck::Update if update < ACTIVE_SET_UPDATES => {
+                    outcome = self.solve_active_set_qp(report);
+                }
+                _ => return Shortcut::Missed,
+            }
         }
+        Shortcut::Missed
     }
 
     /// Fill and solve the active-set QP with the current active set.
@@ -927,23 +969,17 @@ impl SqpSolver {
         outcome
     }
 
-    /// Whether the solved active-set QP's solution is a KKT point of the full QP (see
-    /// [`SqpSolver::solve_active_set`]).
-    fn active_set_is_kkt(&mut self) -> bool {
+    /// Check the solved active-set QP's solution against the KKT conditions of the full QP (see
+    /// [`SqpSolver::solve_active_set`]). If they fail only by the sign of active multipliers or
+    /// by violated screened rows, the active set is updated as a primal-dual active-set method
+    /// does (rows with a negative multiplier leave, violated rows enter) and `Update` returned;
+    /// a violated omitted row, an inaccurate solve or an unchanged set give `Fail`. Uses `ad`
+    /// as scratch.
+    fn check_active_set(&mut self) -> ActiveSetCheck {
         let Some(solver) = self.active_qp.qp.solver.as_ref() else {
-            return false;
+            return ActiveSetCheck::Fail;
         };
         let (x, z) = (&solver.solution.x, &solver.solution.z);
-        let active = &self.active_qp.active;
-        if self
-            .screened
-            .rows
-            .iter()
-            .enumerate()
-            .any(|(i, _)| active[i] && z[i] < 0.0)
-        {
-            return false;
-        }
         // c + A d of every row of the full QP
         let pat = &self.qp.a_pat;
         let rows = self.lay.rows();
@@ -953,17 +989,40 @@ impl SqpSolver {
                 self.ad[pat.rows[s]] += v * x[pat.cols[s]];
             }
         }
+        let n_eq = self.lay.n_eq;
+        let mut kkt = true;
+        let mut changed = false;
         for (i, &r) in self.screened.rows.iter().enumerate() {
-            if i < self.lay.n_eq || active[i] {
+            let active = self.active_qp.active[i];
+            if i < n_eq || active {
                 if self.ad[r].abs() > ACTIVE_SET_RESIDUAL {
-                    return false;
+                    return ActiveSetCheck::Fail;
                 }
-                // an active row is checked here, not below
+                if active && z[i] < 0.0 {
+                    // a negative multiplier: the row leaves the active set
+                    kkt = false;
+                    changed = true;
+                    self.active_qp.active[i] = false;
+                }
+                // checked here, not below
+                self.ad[r] = f64::NEG_INFINITY;
+            } else if self.ad[r] > 0.0 {
+                // a violated screened row enters the active set
+                kkt = false;
+                changed = true;
+                self.active_qp.active[i] = true;
                 self.ad[r] = f64::NEG_INFINITY;
             }
         }
-        // every inequality row outside the active set holds
-        self.ad[self.lay.n_eq..rows].iter().all(|&v| v <= 0.0)
+        // every other row (the omitted ones, and the screened ones checked above) holds
+        if self.ad[n_eq..rows].iter().any(|&v| v > 0.0) {
+            return ActiveSetCheck::Fail;
+        }
+        match (kkt, changed) {
+            (true, _) => ActiveSetCheck::Kkt,
+            (false, true) => ActiveSetCheck::Update,
+            (false, false) => ActiveSetCheck::Fail,
+        }
     }
 
     /// Copy the step and the multipliers of the solved QP (those of omitted rows are zero for

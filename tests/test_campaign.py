@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import random
+import re
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -48,7 +49,7 @@ def local_report() -> dict[str, Any]:
 @pytest.fixture(scope="module")
 def fault_report() -> dict[str, Any]:
     return C.run_faults(
-        setups=("paper", "pentagon"), horizons=(1,), starts=2, workers=2, progress=False
+        setups=("paper", "hexagon"), horizons=(1,), starts=2, workers=2, progress=False
     )
 
 
@@ -77,7 +78,8 @@ def test_starts_are_seeded_uniform_in_x_and_e(name: str) -> None:
 
 def test_setups_are_valid_and_as_described() -> None:
     assert len(C.SETUPS) >= 3
-    assert len(C.SETUPS["pentagon"].vertices) >= 5
+    assert len(C.SETUPS["hexagon"].vertices) == 6  # a hexagon (not tmpc.setup("pentagon"))
+    assert len(tmpc.setup("pentagon")["vertices"]) == 5
     w = np.array(C.SETUPS["wide"].vertices)
     assert np.ptp(w[:, 0]) != np.ptp(w[:, 1])  # non-square rectangle
     assert C.SETUPS["wide"].dt != C.SETUPS["paper"].dt
@@ -93,7 +95,7 @@ def test_setups_are_valid_and_as_described() -> None:
 
 
 def test_closed_loop_reproduces_simulate() -> None:
-    s = C.SETUPS["pentagon"]
+    s = C.SETUPS["hexagon"]
     ctrl = s.controller(3)
     x0 = C.sample_starts(s, 1, seed=3)[0]
     rec = C.closed_loop(ctrl, s, x0, 60)
@@ -118,7 +120,7 @@ def test_outside_x_raises_and_the_campaign_clips() -> None:
         ctrl.step([2.0 + 1e-6, 0.0, 0.0])
     # noise of 3 cm at a target 3.3 cm from an edge: measurements outside C are projected,
     # never an error
-    s = C.SETUPS["pentagon"]
+    s = C.SETUPS["hexagon"]
     case = C.Case("edge_noise", "test", noise=0.03)
     rng = np.random.default_rng(0)
     rec = C.closed_loop(s.controller(1), s, s.target, 30, case, rng)
@@ -253,10 +255,33 @@ def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         "campaign.md",
         "starts.png",
     }
-    assert "| paper | 1 | 2 | 100.0% |" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    # the full table goes to the file, the terminal gets a summary that fits 100 columns
+    assert "| paper | 1 | 2 | 100.0% |" in (out / "campaign.md").read_text()
+    assert "| paper |" not in text
+    assert max(len(line) for line in text.splitlines()) <= C.SUMMARY_WIDTH == 100
+    assert re.search(r"^paper\s+1\s+2\s+100\.0%", text, re.M), text
+    assert f"full tables: {out / 'campaign.md'}" in text
     assert tmpc_studies.cli.main(["campaign", "--out", str(out), "--setups", "nope"]) == 2
     assert C.main(["--out", str(out), "--starts", "0"]) == 2
     assert C.main([]) == 2  # --out is required
+
+
+def test_summary_fits_a_terminal(
+    local_report: dict[str, Any], fault_report: dict[str, Any]
+) -> None:
+    text = C.format_summary(local_report, fault_report, {"markdown": "DIR/campaign.md"})
+    lines = text.splitlines()
+    assert max(len(line) for line in lines) <= C.SUMMARY_WIDTH
+    # one line per (setup, N) and per fault case, the numbers of the report
+    for r in local_report["results"]:
+        pat = rf"^{r['setup']}\s+{r['horizon']}\s+{r['runs']}\s+{100 * r['converged_fraction']:.1f}%"
+        assert sum(bool(re.match(pat, line)) for line in lines) == 1, pat
+    cases = {r["case"] for r in fault_report["results"]}
+    assert sum(line.split(" ")[0] in cases for line in lines) == len(cases)
+    # the markdown table is wider: that is why it goes to the file
+    md = C.format_markdown(local_report, fault_report)
+    assert max(len(line) for line in md.splitlines()) > C.SUMMARY_WIDTH
 
 
 # --- faults and disturbances -------------------------------------------------------------------
@@ -276,7 +301,7 @@ def test_faults_keep_inputs_admissible(fault_report: dict[str, Any]) -> None:
 
 def test_faults_converge(fault_report: dict[str, Any]) -> None:
     by = {(r["case"], r["setup"]): r for r in fault_report["results"]}
-    for setup in ("paper", "pentagon"):
+    for setup in ("paper", "hexagon"):
         for case in (
             "sqp_1_iteration",
             "time_budget_1us",
@@ -307,8 +332,8 @@ def test_faults_converge(fault_report: dict[str, Any]) -> None:
 
 
 # regression: an applied sequence violated C by 2.3e-8 and the next state was rejected
-def test_nominal_loop_from_pentagon_start_756_stays_in_x() -> None:
-    s = C.SETUPS["pentagon"]
+def test_nominal_loop_from_hexagon_start_756_stays_in_x() -> None:
+    s = C.SETUPS["hexagon"]
     x0 = C.sample_starts(s, 757, seed=0)[756]
     rec = C.closed_loop(s.controller(5), s, x0, 80, index=756)
     assert rec["errors"] == [], rec["errors"]

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 import types
@@ -43,6 +44,20 @@ ROW_KEYS = {
     "max_step_us",
     "max_violation",
     "beta_satisfies_theorem",
+    "motion",
+}
+MOTION_KEYS = {
+    "direction",
+    "run",
+    "forward_m",
+    "backward_m",
+    "side",
+    "left_m",
+    "right_m",
+    "min_x1",
+    "max_x1",
+    "min_x2",
+    "max_x2",
 }
 SUMMARY_KEYS = {
     "experiment",
@@ -54,8 +69,10 @@ SUMMARY_KEYS = {
     "rows",
     "all_decrease_held",
     "all_converged",
+    "statements",
     "files",
 }
+README = Path(__file__).resolve().parents[1] / "README.md"
 CONSTANT_KEYS = {
     "r",
     "q",
@@ -519,10 +536,10 @@ def test_cli_register_command(monkeypatch: pytest.MonkeyPatch) -> None:
 
 @pytest.fixture(scope="module")
 def paper_cli_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
-    """Run ``python -m tmpc_studies paper --out DIR --steps 25`` once; return (DIR, stdout)."""
+    """Run the README's ``python -m tmpc_studies paper --out DIR`` once; return (DIR, stdout)."""
     out = tmp_path_factory.mktemp("paper") / "out"
     proc = subprocess.run(
-        [sys.executable, "-m", "tmpc_studies", "paper", "--out", str(out), "--steps", "25"],
+        [sys.executable, "-m", "tmpc_studies", "paper", "--out", str(out)],
         check=False,
         capture_output=True,
         text=True,
@@ -549,7 +566,8 @@ def test_cli_paper_writes_figures_and_summary(paper_cli_run: tuple[Path, str]) -
     ]
     for r in rows:
         assert set(r) == ROW_KEYS
-        assert r["steps"] == 25
+        assert set(r["motion"]) == MOTION_KEYS
+        assert r["steps"] == paper.STEPS == 60
         assert r["V0"] > 0
         assert r["beta_satisfies_theorem"] is False  # beta = 10 < q / r
     for label in paper.CASE_LABELS:
@@ -612,3 +630,285 @@ def test_first_predicted_step_is_the_feedback() -> None:
         constants=paper.controller(1).constants(),
     )
     assert paper.CASE_LABELS[2] in paper.format_table([row])
+
+
+# --- the facts behind the README's words ----------------------------------------------------
+
+
+def _unicycle_steps(x0: Any, u: np.ndarray, dt: float) -> np.ndarray:
+    """States of straight-or-turning steps by the exact unicycle solution (6)/(7), in numpy."""
+    xs = [np.asarray(x0, dtype=float)]
+    for u1, u2 in u:
+        x1, x2, th = xs[-1]
+        if abs(u2) < 1e-12:
+            nxt = [x1 + u1 * dt * math.cos(th), x2 + u1 * dt * math.sin(th), th]
+        else:
+            r = u1 / u2
+            nxt = [
+                x1 + r * (math.sin(th + u2 * dt) - math.sin(th)),
+                x2 - r * (math.cos(th + u2 * dt) - math.cos(th)),
+                th + u2 * dt,
+            ]
+        xs.append(np.array(nxt))
+    return np.array(xs)
+
+
+def test_motion_facts_against_the_path_driven() -> None:
+    """Path lengths against a dense polyline of the exact path; side and runs by hand."""
+    rng = np.random.default_rng(3)
+    dt = 0.5
+    u = np.column_stack([rng.uniform(-0.1, 0.25, 30), rng.uniform(-1.0, 1.0, 30)])
+    u[:7, 0] = np.abs(u[:7, 0]) + 0.01  # a forward run first: steps 0..6
+    u[7, 0] = -0.05
+    x = _unicycle_steps([0.0, 0.0, 0.3], u, dt)
+    m = paper.motion_facts(x, u, target=[1.0, 1.0, 0.0], dt=dt)
+    # arc length of every step from 200 sub-steps of the exact solution
+    fwd = bwd = 0.0
+    for k in range(len(u)):
+        sub = _unicycle_steps(x[k], np.tile(u[k], (200, 1)), dt / 200)
+        length = float(np.sum(np.hypot(*np.diff(sub[:, :2], axis=0).T)))
+        fwd, bwd = (fwd + length, bwd) if u[k, 0] > 0 else (fwd, bwd + length)
+    assert m["forward_m"] == pytest.approx(fwd, rel=1e-6)
+    assert m["backward_m"] == pytest.approx(bwd, rel=1e-6)
+    assert fwd > bwd and m["direction"] == "forward"
+    assert m["run"] == [0, 6]  # the first run of u1 > 0
+    assert m["min_x1"] == x[:, 0].min() and m["max_x2"] == x[:, 1].max()
+
+
+@pytest.mark.parametrize("sign, side", [(1.0, "left"), (-1.0, "right")])
+def test_motion_facts_side_of_the_line(sign: float, side: str) -> None:
+    # from (0, 0) to (2, 0): a detour through (1, sign * 0.8) lies left (+x2) or right
+    t = np.linspace(0, 1, 21)
+    x = np.column_stack([2 * t, sign * 0.8 * np.sin(math.pi * t), np.zeros_like(t)])
+    x[3, 1] = -sign * 0.1  # a small excursion to the other side
+    u = np.column_stack([np.full(20, 0.2), np.zeros(20)])
+    m = paper.motion_facts(x, u, target=[2.0, 0.0, 0.0], dt=0.5)
+    assert m["side"] == side
+    assert m[f"{side}_m"] == pytest.approx(0.8)
+    assert m[("right" if side == "left" else "left") + "_m"] == pytest.approx(0.1)
+    assert m["direction"] == "forward" and m["run"] == [0, 19]
+    assert m["backward_m"] == 0.0 and m["forward_m"] == pytest.approx(20 * 0.2 * 0.5)
+
+
+def _motion_row(n: int, direction: str, side: str, run: list[int]) -> dict[str, Any]:
+    fwd = direction == "forward"
+    return {
+        "case": paper.PARKING_CASE,
+        "N": n,
+        "motion": {
+            "direction": direction, "run": run, "side": side,
+            "forward_m": 3.2 if fwd else 0.1, "backward_m": 0.15 if fwd else 3.0,
+            "min_x1": 1.234, "max_x1": 1.6, "min_x2": -1.5, "max_x2": 1.5,
+            "left_m": 0.3, "right_m": 0.1,
+        },
+    }  # fmt: skip
+
+
+def test_parking_statement_says_what_the_rows_say() -> None:
+    same = [_motion_row(5, "forward", "left", [0, 28]), _motion_row(1, "forward", "left", [0, 26])]
+    text = paper.parking_statement(same)
+    assert text.startswith(
+        "In the parallel-parking case both horizons drive forward around the left of the line"
+    )
+    assert text.index("N = 1: u1 > 0 for steps 0–26") < text.index("N = 5: u1 > 0 for steps 0–28")
+    assert "3.20 m forward, smallest x1 1.23 m, then 0.15 m backward onto x*" in text
+    mixed = [_motion_row(1, "forward", "left", [0, 26]), _motion_row(5, "backward", "right", [2, 30])]
+    text = paper.parking_statement(mixed)
+    assert "N = 1 drives forward around the left" in text
+    assert "N = 5 drives backward around the right (u1 < 0 for steps 2–30, 3.00 m backward" in text
+    assert "both horizons" not in text
+    with pytest.raises(ValueError, match="no row of case 3"):
+        paper.parking_statement([{**same[0], "case": 1}])
+
+
+def test_table_and_footer_fit_100_columns() -> None:
+    rows = [_row(c, n, max_step_us=258441.0, min_margin=-4.89e-21) for c in (1, 2, 3) for n in (1, 5)]
+    summary = {"rows": rows, "constants": paper.reference_constants()}
+    text = paper.format_table(rows) + "\n" + paper.table_footer(summary)
+    assert max(len(line) for line in text.splitlines()) <= 100
+    assert "Theorem 6's condition does not hold" in text and "284.5" in text
+
+
+def test_cli_paper_quick_runs_fewer_loops(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fake = fake_tmpc()
+    monkeypatch.setattr(paper, "_tmpc", lambda: fake)
+    assert cli.main(["paper", "--out", str(tmp_path), "--quick", "--quiet"]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text(encoding="utf-8"))
+    assert summary["parameters"]["steps"] == paper.QUICK_STEPS == 30
+    assert summary["parameters"]["horizons"] == list(paper.QUICK_HORIZONS) == [1]
+    assert len(fake.made) == 3 and {c.horizon for c in fake.made} == {1}
+    # explicit options win over --quick
+    assert cli.main(["paper", "--out", str(tmp_path), "--quick", "--steps", "4", "--horizons", "2,3", "--quiet"]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text(encoding="utf-8"))
+    assert summary["parameters"]["steps"] == 4 and summary["parameters"]["horizons"] == [2, 3]
+
+
+def test_cli_paper_quick_with_the_extension(tmp_path: Path) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "tmpc_studies", "paper", "--quick", "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("[tmpc paper]") == 3
+    summary = json.loads((tmp_path / "summary.json").read_text(encoding="utf-8"))
+    assert [(r["case"], r["N"], r["steps"]) for r in summary["rows"]] == [
+        (c, 1, 30) for c in (1, 2, 3)
+    ]
+    assert summary["all_decrease_held"]
+    for name in ("fig3.png", "fig4.png"):
+        assert_png_not_blank(tmp_path / name)
+    table = [line for line in proc.stdout.splitlines() if not line.startswith("wrote ")]
+    assert max(len(line) for line in table) <= 100
+
+
+# --- the README's paper section against the experiment's output ------------------------------
+
+
+def _readme() -> str:
+    return README.read_text(encoding="utf-8")
+
+
+def _flat(text: str) -> str:
+    """Whitespace (line breaks of the Markdown source) collapsed to single spaces."""
+    return " ".join(text.split())
+
+
+def _readme_table() -> list[str]:
+    """The row lines of the README's table of the paper command's output."""
+    text = _readme()
+    start = text.index("Output of the first command")
+    block = text[text.index("```text", start) + len("```text") : text.index("```\n", text.index("```text", start) + 7)]
+    lines = [ln for ln in block.strip("\n").splitlines() if ln.strip()]
+    return [ln for ln in lines[2:] if "  " in ln and not ln.startswith(("settle:", "min margin:", "beta"))]
+
+
+def test_readme_parking_sentence_is_the_experiments(paper_cli_run: tuple[Path, str]) -> None:
+    out, _ = paper_cli_run
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    sentence = summary["statements"]["parking"]
+    assert sentence == paper.parking_statement(summary["rows"])
+    assert sentence in _flat(_readme()), f"README does not say: {sentence}"
+    # the issue's observation, from the data: both horizons forward around the left
+    park = [r for r in summary["rows"] if r["case"] == paper.PARKING_CASE]
+    assert {(r["motion"]["direction"], r["motion"]["side"]) for r in park} == {("forward", "left")}
+    assert all(1.2 < r["motion"]["min_x1"] < 1.3 for r in park)
+
+
+def test_readme_table_is_the_experiments(paper_cli_run: tuple[Path, str]) -> None:
+    """Every column but the timings and the round-off margins, row by row."""
+    out, stdout = paper_cli_run
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    ours = [line for line in paper.format_table(summary["rows"]).splitlines()[2:]]
+    theirs = _readme_table()
+    assert len(theirs) == len(ours) == 6
+    pick = [0, 1, 2, 3, 5, 7]  # x0, N, V_N(x0), settle, (25), fallbacks
+    for a, b in zip(theirs, ours):
+        ca, cb = re.split(r"\s{2,}", a.strip()), re.split(r"\s{2,}", b.strip())
+        assert [ca[i] for i in pick] == [cb[i] for i in pick], (a, b)
+        assert float(ca[4]) < paper.CONVERGENCE_TOL and float(cb[4]) < paper.CONVERGENCE_TOL
+    # the footer is printed as the README shows it
+    footer = paper.table_footer(summary)
+    assert footer in stdout and footer in _readme()
+
+
+def test_readme_numbers_of_the_paper_section(paper_cli_run: tuple[Path, str]) -> None:
+    out, _ = paper_cli_run
+    summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    text = _flat(_readme())
+    rows = summary["rows"]
+    fb1 = sum(r["fallbacks"] for r in rows if r["N"] == 1)
+    fb5 = sum(r["fallbacks"] for r in rows if r["N"] == 5)
+    words = {1: "one", 2: "two", 3: "three", 4: "four"}
+    assert f"The {words[fb1]} fallbacks (N = 1)" in text
+    assert fb5 == 0 and "the N = 5 loops have none" in text
+    k = summary["constants"]
+    assert f"r = {k['r']:.4f} and q = {k['q']:.4f}" in text
+    assert f"beta_min = q/r = {k['beta_min']:.1f}" in text
+    assert f"q = {paper.PAPER_PRINTED['q']:.4f}" in text and f"q_any_target" in text
+    assert summary["all_converged"] and "Every loop reaches the target" in text
+    assert summary["all_decrease_held"] and "(25) holds at every step" in text
+    # the quick-start paragraph: what the command runs and writes
+    assert "three starts, N = 1 and N = 5, 60 closed-loop steps each" in text
+    assert summary["parameters"]["horizons"] == [1, 5] and summary["parameters"]["steps"] == 60
+    for name in summary["files"].values():
+        assert f"out/paper/{name}" in text
+
+
+# --- what the figures say ---------------------------------------------------------------------
+
+
+def test_thin_poses_against_brute_force() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        n = int(rng.integers(1, 40))
+        poses = np.column_stack([np.cumsum(rng.uniform(-0.1, 0.1, (n, 2)), axis=0), rng.uniform(-3, 3, n)])
+        gap = float(rng.uniform(0.0, 0.2))
+        keep = list(plots.thin_poses(poses, gap))
+        assert keep[0] == 0 and keep == sorted(set(keep))
+        # brute force: walk the poses, keep one iff it is >= gap from the last kept
+        last, want = None, []
+        for i, p in enumerate(poses):
+            if last is None or math.dist(p[:2], poses[last][:2]) >= gap:
+                want.append(i)
+                last = i
+        assert keep == want
+    # turning on the spot: one robot; 0 keeps all
+    spot = np.array([[0.0, 0.0, a] for a in np.linspace(0, 3, 5)])
+    assert list(plots.thin_poses(spot, 0.1)) == [0]
+    assert list(plots.thin_poses(spot, 0.0)) == [0, 1, 2, 3, 4]
+    with pytest.raises(ValueError, match="min_gap"):
+        plots.thin_poses(spot, -1.0)
+
+
+def _texts(fig: Any) -> list[str]:
+    return [t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text"))]
+
+
+def test_fig3_legend_explains_the_robots_and_thins_them() -> None:
+    ws = np.array([[-2.0, -2.0], [2.0, -2.0], [2.0, 2.0], [-2.0, 2.0]])
+    traces = synthetic_traces()
+    spot = np.array(traces[0]["predicted_x"])
+    spot[1:4, :2] = spot[0, :2]  # three turns on the spot after the start
+    traces[0]["predicted_x"] = spot
+    fig = plots.figure3(traces, workspace=ws, target=paper.TARGET)
+    legend = " | ".join(t.get_text() for t in fig.legends[0].get_texts())
+    assert "N = 1: solid line, robot filled" in legend
+    assert "N = 5: dashed line, robot hollow" in legend
+    assert "target pose x* (black outline" in legend
+    ax_a = fig.axes[0]
+    assert "none within 0.12 m" in ax_a.get_title()
+    robots = [p for p in ax_a.patches if len(p.get_xy()) == 4]  # closed triangles
+    want = sum(len(plots.thin_poses(np.asarray(t["predicted_x"]), plots.MIN_GAP)) for t in traces)
+    assert len(robots) == want + 1  # + the target outline
+    every = plots.figure3(traces, workspace=ws, target=paper.TARGET, min_gap=0.0)
+    assert len([p for p in every.axes[0].patches if len(p.get_xy()) == 4]) == 1 + sum(
+        len(t["predicted_x"]) for t in traces
+    )
+    # the footprint: one disk per robot drawn, only with a radius
+    assert not [p for p in ax_a.patches if type(p).__name__ == "Circle"]
+    disk = plots.figure3(traces, workspace=ws, target=paper.TARGET, footprint_radius=0.2)
+    circles = [p for p in disk.axes[0].patches if type(p).__name__ == "Circle"]
+    assert len(circles) == want and all(c.get_radius() == 0.2 for c in circles)
+
+
+def test_fig4_titles_units_and_log_floor() -> None:
+    traces = synthetic_traces()
+    traces[0]["value"][-10:] = 1e-19  # below the floor
+    traces[1]["value"][-3:] = 0.0
+    fig = plots.figure4(traces, omega_max=5.0)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles[0].startswith("(a1)") and titles[1].startswith("(a2)")
+    assert f"below {plots.LOG_FLOOR:.0e}" in titles[1]
+    assert all(t.startswith("(b)") for t in titles[2:])
+    assert len(set(titles)) == len(titles)
+    ylabels = [ax.get_ylabel() for ax in fig.axes[2:] if ax.get_ylabel()]
+    assert ylabels and all("[rad/s]" in y for y in ylabels)
+    assert not any("1/s" in t for t in _texts(fig))
+    ax_log = fig.axes[1]
+    for line in ax_log.get_lines():
+        y = np.asarray(line.get_ydata(), dtype=float)
+        y = y[np.isfinite(y)]
+        assert y.size == 0 or y.min() >= plots.LOG_FLOOR
+    assert ax_log.get_ylim()[0] < plots.LOG_FLOOR

@@ -9,19 +9,20 @@ controller and building the returned array. Cold steps (first step of each loop)
 
 Usage::
 
-    python -m tmpc_studies.bench [--min-steps 1000] [--horizons 1 5]
+    python -m tmpc_studies bench overhead [--min-steps 1000] [--horizons 1 5] [--quick] [--quiet]
 
-Prints a table; makes no assertions.
+Prints a table; makes no assertions. Progress (a counter of the steps timed) goes to stderr.
 """
 
 from __future__ import annotations
 
-import argparse
 import time
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
+from tmpc_studies import cliutil
 
 __all__ = ["PERCENTILES", "main", "measure"]
 
@@ -30,7 +31,10 @@ PERCENTILES: tuple[float, ...] = (50.0, 90.0, 99.0, 100.0)
 
 
 def measure(
-    horizon: int, min_steps: int = 1000, steps_per_loop: int = 60
+    horizon: int,
+    min_steps: int = 1000,
+    steps_per_loop: int = 60,
+    progress: cliutil.Progress | None = None,
 ) -> dict[str, Any]:
     """Time warm ``ctrl.step`` calls along the Section VI closed loops.
 
@@ -42,6 +46,8 @@ def measure(
         Collect at least this many warm steps.
     steps_per_loop : int
         Closed-loop steps per run (the controller is reset between runs).
+    progress : cliutil.Progress, optional
+        Counted once per closed loop (``steps_per_loop`` steps).
 
     Returns
     -------
@@ -72,41 +78,75 @@ def measure(
                     rust.append(info.solve_time)
                     paths.append(info.path)
                 x = tmpc.discretize(x, u, ctrl.dt)
+            if progress is not None:
+                progress.update(steps_per_loop, note=f"N = {horizon}")
     w = np.array(wall)
     r = np.array(rust)
     return {"wall": w, "rust": r, "overhead": w - r, "paths": paths}
+
+
+def _starts() -> Any:
+    """The three initial states (26)."""
+    from tmpc_studies import paper
+
+    return paper.INITIAL_STATES
 
 
 def _us(a: np.ndarray, q: float) -> str:
     return f"{np.percentile(a, q) * 1e6:9.1f}"
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(
+    argv: Sequence[str] | None = None, prog: str = "python -m tmpc_studies bench overhead"
+) -> int:
     """Run the benchmark and print the table.
 
     Parameters
     ----------
     argv : sequence of str, optional
         Command-line arguments (default ``sys.argv[1:]``).
+    prog : str
+        Program name for ``usage:``.
 
     Returns
     -------
     int
-        Exit code 0.
+        Exit code 0 (2 for a usage error).
     """
-    p = argparse.ArgumentParser(
-        prog="python -m tmpc_studies bench overhead", description=__doc__.split("\n")[0]
+    p = cliutil.parser(
+        prog,
+        __doc__.split("\n")[0] + " About 10 s for the defaults.",
     )
-    p.add_argument("--min-steps", type=int, default=1000, help="warm steps per horizon (default 1000)")
-    p.add_argument("--horizons", type=int, nargs="+", default=[1, 5], help="horizons N")
-    ns = p.parse_args(argv)
+    p.add_argument(
+        "--min-steps",
+        type=cliutil.positive_int,
+        default=None,
+        metavar="K",
+        help="warm steps per horizon (default 1000; --quick: 100)",
+    )
+    cliutil.add_list_argument(
+        p, "--horizons", item=cliutil.positive_int, default=[1, 5], metavar="N", help="horizons"
+    )
+    p.add_argument("--quick", action="store_true", help="100 warm steps per horizon")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    try:
+        ns = p.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0) if isinstance(exc.code, int) or exc.code is None else 2
+    min_steps = ns.min_steps if ns.min_steps is not None else (100 if ns.quick else 1000)
+    # measure() runs passes over the three starts, 60 steps each (59 of them warm)
+    per_pass = 60 * len(_starts())
+    per_horizon = -(-min_steps // (per_pass - len(_starts()))) * per_pass
+    bar = cliutil.Progress(
+        "bench overhead: steps", per_horizon * len(ns.horizons), enabled=not ns.quiet
+    )
 
     head = "  ".join(
         f"p{q:g}".rjust(9) if q < 100 else "max".rjust(9) for q in PERCENTILES
     )
     print("Section VI closed loops, warm ctrl.step calls (times in microseconds)")
     for n in ns.horizons:
-        m = measure(n, ns.min_steps)
+        m = measure(n, min_steps, progress=bar)
         k = m["wall"].size
         fb = sum(p == "fallback" for p in m["paths"])
         print(f"\nN = {n}: {k} warm steps ({fb} fallbacks)")
@@ -126,4 +166,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    raise SystemExit(main(prog="python -m tmpc_studies.bench"))

@@ -651,20 +651,25 @@ def _jsonable(o):
     return o
 
 
-def main(argv=None) -> int:
+def main(argv=None, prog: str = "python -m tmpc_studies bench peers") -> int:
     """Entry point of ``python -m tmpc_studies bench peers``; returns the process exit code."""
-    ap = argparse.ArgumentParser(
-        prog="python -m tmpc_studies bench peers",
-        description="Benchmark tmpc against CasADi solvers.",
+    from tmpc_studies import cliutil
+
+    ap = cliutil.parser(
+        prog,
+        "Benchmark tmpc against CasADi solvers (IPOPT, FATROP, sqpmethod) on OCP (18); "
+        "writes DIR/peers.md, DIR/peers.json, DIR/peers.png, DIR/scaling.png. About 6 "
+        "minutes for the defaults on 2 cores; progress on stderr.",
     )
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument(
-        "--quick", action="store_true", help="few starts, steps and horizons"
+        "--quick",
+        action="store_true",
+        help="12 steps, 3 random starts, 1 multistart perturbation, horizons 1 2 5",
     )
-    ap.add_argument(
-        "--solvers",
-        default=",".join(ALL_SOLVERS),
-        help=f"comma-separated subset of {','.join(ALL_SOLVERS)}",
+    cliutil.add_list_argument(
+        ap, "--solvers", allowed=tuple(ALL_SOLVERS), default=list(ALL_SOLVERS),
+        metavar="SOLVER", help="solvers",
     )
     ap.add_argument(
         "--steps", type=int, default=None, help="closed-loop steps (default 60)"
@@ -681,15 +686,17 @@ def main(argv=None) -> int:
         default=None,
         help="random perturbations per CasADi cold multistart (default 8)",
     )
-    ap.add_argument(
-        "--horizons",
-        default=None,
-        help="scaling-study horizons (default 1,2,5,10,20,50)",
+    cliutil.add_list_argument(
+        ap, "--horizons", item=cliutil.positive_int, metavar="N",
+        help="scaling-study horizons (default 1 2 5 10 20 50; --quick: 1 2 5)",
     )
     ap.add_argument(
         "--seed", type=int, default=20240611, help="seed of the random starts"
     )
-    args = ap.parse_args(argv)
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0) if isinstance(exc.code, int) or exc.code is None else 2
 
     quick = args.quick
     steps = args.steps if args.steps is not None else (12 if quick else 60)
@@ -702,14 +709,9 @@ def main(argv=None) -> int:
         else (1 if quick else 8)
     )
     horizons = (
-        [int(v) for v in args.horizons.split(",")]
-        if args.horizons
-        else ([1, 2, 5] if quick else [1, 2, 5, 10, 20, 50])
+        list(args.horizons) if args.horizons else ([1, 2, 5] if quick else [1, 2, 5, 10, 20, 50])
     )
-    solvers = [s.strip() for s in args.solvers.split(",") if s.strip()]
-    for s in solvers:
-        if s not in ALL_SOLVERS:
-            ap.error(f"unknown solver {s!r}")
+    solvers = list(dict.fromkeys(args.solvers))
     tmpc_reason = None
     if "tmpc" in solvers:
         tmpc_reason = _tmpc_available()

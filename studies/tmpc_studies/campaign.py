@@ -1,8 +1,11 @@
 """Randomized closed-loop campaigns, faults and disturbances.
 
-``python -m tmpc_studies campaign --out DIR [--starts 1000] [--seed 0] [--setups paper,wide,pentagon]
+``python -m tmpc_studies campaign --out DIR [--starts 1000] [--seed 0] [--setups paper wide hexagon]
 [--horizons 1 3 5] [--steps 80] [--workers N] [--scheduler ADDRESS] [--quick] [--faults]
-[--edges [--polygons P] [--families F,...]] [--check]``
+[--edges [--polygons P] [--families F ...]] [--check] [--quiet]``
+
+The terminal gets a summary of at most 100 columns (:func:`format_summary`); the full tables
+are in ``DIR/campaign.md`` (and ``DIR/edges.md``), everything in the JSON files.
 
 For every setup of :data:`SETUPS` and every horizon ``N``, the closed loop (20) is run from
 ``--starts`` random initial states in X∩E: positions uniform in the workspace C (rejection
@@ -93,6 +96,7 @@ from typing import Any
 
 import numpy as np
 
+from tmpc_studies import cliutil
 from tmpc_studies import paper as _paper
 
 __all__ = [
@@ -107,6 +111,7 @@ __all__ = [
     "QUICK_EDGE_TARGETS",
     "SETUPS",
     "STATE_TOLERANCE",
+    "SUMMARY_WIDTH",
     "TAIL_STEPS",
     "VIOLATION_TOL",
     "Case",
@@ -125,6 +130,7 @@ __all__ = [
     "edge_targets",
     "edges_ok",
     "format_edges_markdown",
+    "format_summary",
     "main",
     "plot_starts",
     "random_polygon",
@@ -180,6 +186,10 @@ class Setup:
         Sampling period, ``eta`` of D (11), terminal weight.
     Q, R : tuple of tuples
         Weights of the stage cost (8).
+    seed_key : str, optional
+        The name the random starts and noise are seeded with (default ``name``). The hexagon
+        was called ``pentagon`` when the recorded results were run; its seed key keeps the
+        same starts.
     """
 
     name: str
@@ -194,6 +204,7 @@ class Setup:
     Q: tuple[tuple[float, ...], ...]
     R: tuple[tuple[float, ...], ...]
     beta: float
+    seed_key: str | None = None
 
     def robot(self) -> Any:
         """Build the :class:`tmpc.Robot`."""
@@ -253,11 +264,12 @@ def _hexagon() -> tuple[tuple[float, float], ...]:
 
 #: The campaign setups: Section VI; another robot and dt in a non-square rectangle with the
 #: target 0.15 m from an edge; a general convex hexagon with the target 0.033 m from an edge and
-#: an oblique target heading.
+#: an oblique target heading. (The hexagon is not the pentagon of ``tmpc.setup("pentagon")``,
+#: the peers' second setup.)
 SETUPS: dict[str, Setup] = {
     "paper": Setup(
         name="paper",
-        description="Section VI: d = b = 0.1 m, omega_max = 5/s, dt = 0.5 s, C = [-2, 2]^2, "
+        description="Section VI: d = b = 0.1 m, omega_max = 5 rad/s, dt = 0.5 s, C = [-2, 2]^2, "
         "x* = (1.5, 1.5, 0), eta = 0.75, Q = diag(1, 1, 0.2), R = diag(1.5, 0.5), beta = 10",
         # the one definition (the Rust core's OcpSpec::paper, through tmpc_studies.paper)
         wheel_diameter=_paper.WHEEL_DIAMETER,
@@ -273,7 +285,7 @@ SETUPS: dict[str, Setup] = {
     ),
     "wide": Setup(
         name="wide",
-        description="d = 0.15 m, b = 0.25 m, omega_max = 6/s, dt = 0.4 s, "
+        description="d = 0.15 m, b = 0.25 m, omega_max = 6 rad/s, dt = 0.4 s, "
         "C = [-2.5, 2.5] x [-1, 1], x* = (2.35, -0.2, pi/2) (0.15 m from the right edge), "
         "eta = 0.6, Q = diag(2, 1, 0.5), R = diag(1, 0.2), beta = 20",
         wheel_diameter=0.15,
@@ -287,8 +299,8 @@ SETUPS: dict[str, Setup] = {
         R=_diag(1.0, 0.2),
         beta=20.0,
     ),
-    "pentagon": Setup(
-        name="pentagon",
+    "hexagon": Setup(
+        name="hexagon",
         description="Section VI robot, dt and weights in an irregular convex hexagon "
         "(radii 1.7-2.2 m), x* = (1.0, 1.3, 2.0) (0.033 m from an edge, oblique heading)",
         wheel_diameter=0.1,
@@ -301,6 +313,7 @@ SETUPS: dict[str, Setup] = {
         Q=_diag(1.0, 1.0, 0.2),
         R=_diag(1.5, 0.5),
         beta=10.0,
+        seed_key="pentagon",  # its name in the recorded runs: the same starts
     ),
 }
 
@@ -522,7 +535,7 @@ def sample_starts(setup: Setup, count: int, seed: int = 0) -> np.ndarray:
     """
     geom = _Geometry(setup)
     rng = np.random.default_rng(
-        np.random.SeedSequence([int(seed), _stable_id(setup.name)])
+        np.random.SeedSequence([int(seed), _stable_id(setup.seed_key or setup.name)])
     )
     lo, hi = geom.vertices.min(axis=0), geom.vertices.max(axis=0)
     out: list[np.ndarray] = []
@@ -759,7 +772,7 @@ def run_item(item: WorkItem) -> list[dict[str, Any]]:
             np.random.SeedSequence(
                 [
                     item.seed,
-                    _stable_id(item.setup),
+                    _stable_id(setup.seed_key or setup.name),
                     item.horizon,
                     _stable_id(item.case.name),
                     i,
@@ -2503,7 +2516,8 @@ def plot_starts(report: Mapping[str, Any], path: str | Path) -> Path:
 
     Each panel shows the workspace C, the target (star and heading), the starts (colour: the
     step from which ``||x - x*|| <= 1e-3``; red crosses: not converged) and a tick in the
-    direction of each start's heading.
+    direction of each start's heading. Axes in metres; each row is as high as its
+    workspace's aspect ratio needs (no gaps between a wide and a square row).
     """
     from matplotlib.figure import Figure
     from matplotlib.patches import Polygon
@@ -2513,9 +2527,22 @@ def plot_starts(report: Mapping[str, Any], path: str | Path) -> Path:
     runs = report["runs"]
     steps_all = [r["steps"] for r in runs if r["steps"] is not None]
     vmax = max(steps_all) if steps_all else 1
-    fig = Figure(figsize=(4.2 * len(horizons), 3.6 * len(setups)), layout="constrained")
-    axes = fig.subplots(len(setups), len(horizons), squeeze=False)
+    # height of each row from its workspace's aspect ratio (width of a panel: 3.6 inch)
+    aspect = []
+    for name in setups:
+        v = np.array(report["setups"][name]["vertices"], dtype=float)
+        ext = np.ptp(v, axis=0) * 1.1
+        aspect.append(float(ext[1] / ext[0]))
+    panel_w = 3.6  # inch; about 3.0 of it is the axes' data area
+    heights = [3.0 * a + 0.8 for a in aspect]  # + title, tick labels and axis label
+    fig = Figure(
+        figsize=(panel_w * len(horizons) + 1.2, sum(heights) + 0.2), layout="compressed"
+    )
+    axes = fig.subplots(
+        len(setups), len(horizons), squeeze=False, gridspec_kw={"height_ratios": heights}
+    )
     sc = None
+    ticks = False
     for i, name in enumerate(setups):
         s = report["setups"][name]
         v = np.array(s["vertices"])
@@ -2542,6 +2569,7 @@ def plot_starts(report: Mapping[str, Any], path: str | Path) -> Path:
                     zorder=2,
                 )
                 if ok.sum() <= 300:
+                    ticks = True
                     L = 0.025 * span
                     ax.quiver(
                         x0[ok, 0],
@@ -2585,10 +2613,16 @@ def plot_starts(report: Mapping[str, Any], path: str | Path) -> Path:
             ax.set_title(
                 f"{name}, N = {n}: {len(rs)} starts, {conv} converged", fontsize=9
             )
+            ax.set_xlabel(r"$x_1$ [m]", fontsize=8, labelpad=1)
+            if j == 0:
+                ax.set_ylabel(r"$x_2$ [m]", fontsize=8, labelpad=1)
             ax.tick_params(labelsize=7)
     if sc is not None:
         cb = fig.colorbar(sc, ax=axes, shrink=0.6)
-        cb.set_label(f"steps until ||x - x*|| <= {c['convergence_tol']:g}")
+        cb.set_label(
+            f"steps k until ||x_k - x*|| <= {c['convergence_tol']:g} from then on"
+            + ("; grey ticks: start headings" if ticks else "")
+        )
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)
@@ -2837,23 +2871,110 @@ def write_edges_report(report: Mapping[str, Any], out: str | Path) -> dict[str, 
     return paths
 
 
+# --- terminal summary ----------------------------------------------------------------------
+
+#: Width of the terminal summary (:func:`format_summary`).
+SUMMARY_WIDTH: int = 100
+
+
+def _aligned(head: Sequence[str], rows: Sequence[Sequence[Any]]) -> list[str]:
+    """A plain-text table: the first column left-aligned, the others right-aligned."""
+    cells = [list(head)] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(head))]
+
+    def line(r: Sequence[str]) -> str:
+        return "  ".join(
+            c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(r, widths))
+        ).rstrip()
+
+    return [line(cells[0]), "  ".join("-" * w for w in widths)] + [line(r) for r in cells[1:]]
+
+
+def format_summary(
+    report: Mapping[str, Any],
+    faults: Mapping[str, Any] | None = None,
+    files: Mapping[str, Any] | None = None,
+) -> str:
+    """The campaign's terminal summary: one line per (setup, N), one per fault case.
+
+    The full tables (18 columns for the nominal runs, 20 for the faults) are in
+    ``campaign.md`` (:func:`format_markdown`); this summary fits :data:`SUMMARY_WIDTH`
+    columns.
+
+    Parameters
+    ----------
+    report : mapping
+        :func:`run_campaign`'s report.
+    faults : mapping, optional
+        :func:`run_faults`' report.
+    files : mapping, optional
+        The files written (``{kind: path}``), named at the end.
+
+    Returns
+    -------
+    str
+        Lines of at most 100 characters (no trailing newline).
+    """
+    c = report["config"]
+    head = ["setup", "N", "runs", "converged", "steps med/max", "max viol", "(25) fails",
+            "fallbacks", "warm p50/p99 us"]
+    rows = []
+    for r in report["results"]:
+        w = r["step_time_us"]["warm"]
+        rows.append([
+            r["setup"], r["horizon"], r["runs"], f"{100 * r['converged_fraction']:.1f}%",
+            f"{_fmt(r['steps_median'], 'g')}/{_fmt(r['steps_max'])}",
+            _fmt(r["max_violation"], ".1e"), _fmt(r["decrease_failures"]), r["fallbacks"],
+            f"{_fmt(w['p50'], '.0f')}/{_fmt(w['p99'], '.0f')}",
+        ])
+    out = [
+        f"campaign: {c['starts']} starts per setup, horizons "
+        f"{' '.join(map(str, c['horizons']))}, {c['steps']} steps, {report['elapsed_s']:.0f} s "
+        f"({report['engine']})",
+        *_aligned(head, rows),
+    ]
+    if faults is not None:
+        by: dict[str, list[Mapping[str, Any]]] = {}
+        for r in faults["results"]:
+            by.setdefault(r["case"], []).append(r)
+        frows = []
+        for case, rs in by.items():
+            runs = sum(r["runs"] for r in rs)
+            conv = sum(r["converged_fraction"] * r["runs"] for r in rs) / max(runs, 1)
+            dec = [r["decrease_failures"] for r in rs if r["decrease_failures"] is not None]
+            nb = [r["neighbourhood"]["max"] for r in rs if r["neighbourhood"]["max"] is not None]
+            frows.append([
+                case, runs, f"{100 * conv:.1f}%", _fmt(max(nb), ".1e") if nb else "-",
+                sum(dec) if dec else "-", sum(r["errors"] for r in rs),
+                f"{max(r['max_input_load'] for r in rs):.4f}",
+                f"{max(r['max_turn_load'] for r in rs):.4f}",
+            ])
+        out += [
+            "",
+            "faults and disturbances (all setups and horizons):",
+            *_aligned(["case", "runs", "converged", "nbhd max", "(25) fails", "errors",
+                       "U load", "D load"], frows),
+        ]
+    if files:
+        out += ["", "full tables: " + str(files.get("markdown", "campaign.md"))]
+        out += ["wrote " + ", ".join(str(p) for p in files.values())]
+    return "\n".join(out)
+
+
 # --- command line --------------------------------------------------------------------------
 
 
-def _positive(s: str) -> int:
-    v = int(s)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
-    return v
+_positive = cliutil.positive_int
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(prog: str = "python -m tmpc_studies campaign") -> argparse.ArgumentParser:
     """Parser of ``python -m tmpc_studies campaign``."""
-    p = argparse.ArgumentParser(
-        prog="python -m tmpc_studies campaign",
-        description="Randomized closed-loop campaign: random starts in X∩E for "
-        "several setups and horizons; writes DIR/campaign.json, DIR/campaign.md, "
-        "DIR/starts.png.",
+    p = cliutil.parser(
+        prog,
+        "Randomized closed-loop campaign: random starts in X∩E for "
+        "several setups and horizons; writes DIR/campaign.json, DIR/campaign.md (the full "
+        "tables), DIR/starts.png and prints a summary. The full campaign (1000 starts, 9000 "
+        "loops) takes about 12 minutes on 2 cores.",
     )
     p.add_argument(
         "--out", type=Path, required=True, metavar="DIR", help="output directory"
@@ -2865,21 +2986,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="random starts per setup (default 1000; --quick: 6)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
-    p.add_argument(
-        "--setups",
-        default=",".join(SETUPS),
-        help=f"comma-separated setups (default {','.join(SETUPS)})",
+    cliutil.add_list_argument(
+        p, "--setups", allowed=tuple(SETUPS), default=list(SETUPS), metavar="SETUP",
+        help="setups",
+    )
+    cliutil.add_list_argument(
+        p, "--horizons", item=_positive, default=[1, 3, 5], metavar="N",
+        help="prediction horizons",
     )
     p.add_argument(
-        "--horizons",
-        type=_positive,
-        nargs="+",
-        default=[1, 3, 5],
-        metavar="N",
-        help="prediction horizons (default 1 3 5)",
-    )
-    p.add_argument(
-        "--steps", type=_positive, default=80, help="closed-loop steps (default 80)"
+        "--steps", type=_positive, default=80, help="closed-loop steps"
     )
     p.add_argument(
         "--workers",
@@ -2891,7 +3007,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--scheduler",
         default=None,
         metavar="ADDRESS",
-        help="run on the Dask scheduler at ADDRESS (e.g. tcp://127.0.0.1:8786)",
+        help="run on the Dask scheduler at ADDRESS, e.g. tcp://127.0.0.1:8786 (default: none, "
+        "local processes)",
     )
     p.add_argument(
         "--quick",
@@ -2925,11 +3042,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="P",
         help=f"with --edges: random convex polygons (default {EDGE_POLYGONS}; --quick: 1)",
     )
-    p.add_argument(
-        "--families",
-        default=None,
-        help=f"with --edges: comma-separated target families (default all: "
-        f"{','.join(EDGE_FAMILIES)})",
+    cliutil.add_list_argument(
+        p, "--families", allowed=tuple(EDGE_FAMILIES), metavar="F",
+        help=f"with --edges: target families (default all: {' '.join(EDGE_FAMILIES)})",
     )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.add_argument(
@@ -2942,27 +3057,22 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(
+    argv: Sequence[str] | None = None, prog: str = "python -m tmpc_studies campaign"
+) -> int:
     """Run ``python -m tmpc_studies campaign``; return the exit code.
 
     0: the report was written (with ``--check``: and every run converged with no violation and
     no (25) failure, else 1); 2: usage error.
     """
-    parser = build_parser()
+    parser = build_parser(prog)
     try:
         ns = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
     except SystemExit as exc:
         return (
             int(exc.code or 0) if isinstance(exc.code, int) or exc.code is None else 2
         )
-    setups = [s.strip() for s in ns.setups.split(",") if s.strip()]
-    unknown = [s for s in setups if s not in SETUPS]
-    if unknown or not setups:
-        print(
-            f"campaign: unknown setup(s) {unknown}; known: {', '.join(SETUPS)}",
-            file=sys.stderr,
-        )
-        return 2
+    setups = list(dict.fromkeys(ns.setups))
     if ns.edges:
         return _main_edges(ns)
     starts = ns.starts or (6 if ns.quick else 1000)
@@ -2987,8 +3097,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if owned:
             client.close()
     paths = write_report(report, ns.out, faults)
-    print(format_markdown(report, faults))
-    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    print(format_summary(report, faults, paths))
     ok = all(
         r["converged_fraction"] == 1.0
         and r["violating_runs"] == 0
@@ -2998,21 +3107,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     return 0 if ok or not ns.check else 1
 
 
+def _wrap(line: str) -> str:
+    """Wrap a summary line at :data:`SUMMARY_WIDTH` columns, continuation lines indented."""
+    import textwrap
+
+    return textwrap.fill(
+        line, width=SUMMARY_WIDTH, subsequent_indent="  ", break_on_hyphens=False
+    )
+
+
 def _main_edges(ns: argparse.Namespace) -> int:
     """``python -m tmpc_studies campaign --edges ...``."""
     if ns.faults:
         print("campaign: --faults cannot be combined with --edges", file=sys.stderr)
         return 2
-    families = None
-    if ns.families:
-        families = [f.strip() for f in ns.families.split(",") if f.strip()]
-        unknown = [f for f in families if f not in EDGE_FAMILIES]
-        if unknown or not families:
-            print(
-                f"campaign: unknown target family {unknown}; known: {', '.join(EDGE_FAMILIES)}",
-                file=sys.stderr,
-            )
-            return 2
+    families = list(dict.fromkeys(ns.families)) if ns.families else None
     polygons = (
         ns.polygons if ns.polygons is not None else (1 if ns.quick else EDGE_POLYGONS)
     )
@@ -3037,8 +3146,9 @@ def _main_edges(ns: argparse.Namespace) -> int:
         return 2
     paths = write_edges_report(report, ns.out)
     print("edges study:")
-    print("\n".join(edges_headline(report)))
+    print("\n".join(_wrap(line) for line in edges_headline(report)))
     for m, n in report["summary"]["messages"][:5]:
-        print(f"  {n} x {m[:200]}")
+        print(_wrap(f"  {n} x {m[:200]}"))
+    print(f"full tables: {paths['markdown']}")
     print("wrote " + ", ".join(str(p) for p in paths.values()))
     return 0 if edges_ok(report) or not ns.check else 1

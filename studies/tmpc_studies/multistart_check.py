@@ -576,11 +576,14 @@ def _jsonable(o):
 # --------------------------------------------------------------------------------------
 
 
-def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
-        prog="python -m tmpc_studies bench multistart",
-        description="Issue 3 acceptance check: tmpc's cold multistart value vs the best of an "
-        "IPOPT multistart (structured + random starts) on random states.",
+def _parser(prog: str = "python -m tmpc_studies bench multistart") -> argparse.ArgumentParser:
+    from tmpc_studies import cliutil
+
+    ap = cliutil.parser(
+        prog,
+        "tmpc's cold multistart value vs the best of an IPOPT multistart (structured + random "
+        "starts) on random states; writes DIR/multistart.json and DIR/multistart.md. About "
+        "150 s for the defaults on 2 cores; progress on stderr.",
     )
     ap.add_argument("--out", required=True, help="output directory")
     ap.add_argument(
@@ -595,27 +598,20 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument(
         "--seed", type=int, default=1, help="seed of states and random starts"
     )
-    ap.add_argument(
-        "--setups",
-        default=None,
-        help="comma-separated subset of paper,second (default both)",
+    cliutil.add_list_argument(
+        ap, "--setups", allowed=tuple(SETUPS), metavar="SETUP",
+        help="subset of paper second (default both; --quick: paper)",
     )
-    ap.add_argument(
-        "--horizons",
-        type=int,
-        nargs="+",
-        default=None,
-        help="horizons of the paper setup (default 1 5)",
+    cliutil.add_list_argument(
+        ap, "--horizons", item=cliutil.positive_int, metavar="N",
+        help="horizons of the paper setup (default 1 5; --quick: 1)",
     )
-    ap.add_argument(
-        "--second-horizons",
-        type=int,
-        nargs="+",
-        default=None,
+    cliutil.add_list_argument(
+        ap, "--second-horizons", item=cliutil.positive_int, metavar="N",
         help=f"horizons of the second setup (default {peers.SECOND_HORIZON})",
     )
     ap.add_argument(
-        "--workers", type=int, default=2, help="worker processes (default 2)"
+        "--workers", type=cliutil.positive_int, default=2, help="worker processes"
     )
     ap.add_argument(
         "--quick",
@@ -630,19 +626,18 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
-def main(argv=None) -> int:
+def main(argv=None, prog: str = "python -m tmpc_studies bench multistart") -> int:
     """Entry point of ``python -m tmpc_studies bench multistart``; returns the exit code."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    ap = _parser()
-    a = ap.parse_args(argv)
+    ap = _parser(prog)
+    try:
+        a = ap.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0) if isinstance(exc.code, int) or exc.code is None else 2
     q = a.quick
     n_states = a.states if a.states is not None else (4 if q else 200)
     n_random = a.random_starts if a.random_starts is not None else (4 if q else 30)
-    setups = (
-        [s.strip() for s in a.setups.split(",") if s.strip()]
-        if a.setups
-        else (["paper"] if q else ["paper", "second"])
-    )
+    setups = list(dict.fromkeys(a.setups)) if a.setups else (["paper"] if q else ["paper", "second"])
     horizons = a.horizons if a.horizons is not None else ([1] if q else [1, 5])
     second_h = (
         a.second_horizons if a.second_horizons is not None else [peers.SECOND_HORIZON]

@@ -2,7 +2,7 @@
 
 Schulze Darup & Worthmann, *Tailored MPC for mobile robots with very short
 prediction horizons*, Section VI: a differential-drive robot with
-``b = d = 0.1 m``, ``omega_max = 5 1/s``, sampling period ``dt = 0.5 s``,
+``b = d = 0.1 m``, ``omega_max = 5 rad/s``, sampling period ``dt = 0.5 s``,
 workspace ``C = [-2, 2]^2``, ``eta = 0.75``, ``Q = diag(1, 1, 0.2)``,
 ``R = diag(1.5, 0.5)``, ``beta = 10``, target ``x* = (1.5, 1.5, 0)`` and the
 three initial states (26), simulated for the horizons ``N = 1`` and ``N = 5``.
@@ -48,10 +48,13 @@ __all__ = [
     "ETA",
     "FIG3",
     "FIG4",
+    "GIF",
     "HORIZONS",
     "INITIAL_STATES",
     "OMEGA_MAX",
     "PAPER_PRINTED",
+    "QUICK_HORIZONS",
+    "QUICK_STEPS",
     "ROBOT",
     "STEPS",
     "SUMMARY",
@@ -64,11 +67,14 @@ __all__ = [
     "controller",
     "decrease_check",
     "format_table",
+    "motion_facts",
+    "parking_statement",
     "reference_constants",
     "robot",
     "run",
     "settle_step",
     "summarize_run",
+    "table_footer",
     "workspace",
 ]
 
@@ -140,6 +146,11 @@ CASE_LABELS: tuple[str, ...] = (
 HORIZONS: tuple[int, ...] = (1, 5)
 #: Default number of closed-loop steps.
 STEPS: int = 60
+#: ``--quick``: horizons and steps (3 loops of 30 steps instead of 6 of 60).
+QUICK_HORIZONS: tuple[int, ...] = (1,)
+QUICK_STEPS: int = 30
+#: Index (1-based) of the parallel-parking start in (26).
+PARKING_CASE: int = 3
 #: Values printed in Section VI; ``q`` there is ``q_any_target`` (see ERRATA.md).
 PAPER_PRINTED: Mapping[str, float] = MappingProxyType(
     {"r": 0.0931, "q": 33.9739, "q_over_r": 365.1064}
@@ -154,6 +165,7 @@ DECREASE_REL_TOL: float = 1e-9
 SUMMARY: str = "summary.json"
 FIG3: str = "fig3.png"
 FIG4: str = "fig4.png"
+GIF: str = "paper.gif"
 
 _Q_NOTE = (
     "q is computed by its definition (21), q = max over X∩E of ||x - x*||_Q^2 for the "
@@ -409,6 +421,146 @@ def decrease_check(
     return bool(np.all(m >= floor)), float(np.min(m))
 
 
+def _first_run(mask: np.ndarray) -> list[int] | None:
+    """``[first, last]`` of the first run of consecutive ``True`` entries, or None."""
+    idx = np.flatnonzero(mask)
+    if idx.size == 0:
+        return None
+    a = b = int(idx[0])
+    while b + 1 < mask.size and mask[b + 1]:
+        b += 1
+    return [a, b]
+
+
+def motion_facts(
+    x: Any, u: Any, *, target: Sequence[float], dt: float
+) -> dict[str, Any]:
+    """How a closed loop drives: direction, side, extent; the facts behind the README's words.
+
+    The unicycle drives at the constant speed ``u1`` over a step, so the path length of
+    step ``k`` is ``|u1_k| dt``: forward where ``u1 > 0``, backward where ``u1 < 0``. The
+    side is measured against the straight line from ``x_0`` to ``x*``: the signed distance
+    of every closed-loop position from it, positive to the left (looking from ``x_0``
+    towards ``x*``).
+
+    Parameters
+    ----------
+    x : array of shape (K + 1, 3)
+        Closed-loop states.
+    u : array of shape (K, 2)
+        Applied inputs.
+    target : sequence of 3 floats
+        ``x*``.
+    dt : float
+        Sampling period [s].
+
+    Returns
+    -------
+    dict
+        ``direction`` (``"forward"`` if the forward path is at least the backward one, else
+        ``"backward"``), ``run``: ``[first, last]`` steps of the first run of steps driving in
+        that direction (``u1 > 0`` resp. ``u1 < 0``; None if there is none),
+        ``forward_m``, ``backward_m`` (path lengths [m]), ``side`` (``"left"`` or
+        ``"right"``: where the path goes farther from the line; ``"straight"`` if equally
+        far), ``left_m``, ``right_m`` (the largest distances to each side [m]) and
+        ``min_x1``, ``max_x1``, ``min_x2``, ``max_x2`` [m].
+    """
+    xs = np.asarray(x, dtype=float).reshape(-1, 3)
+    us = np.asarray(u, dtype=float).reshape(-1, 2)
+    u1 = us[:, 0]
+    forward = float(np.sum(np.maximum(u1, 0.0)) * dt)
+    backward = float(np.sum(np.maximum(-u1, 0.0)) * dt)
+    direction = "forward" if forward >= backward else "backward"
+    run = _first_run(u1 > 0.0 if direction == "forward" else u1 < 0.0)
+    s = xs[0, :2]
+    d = np.asarray(target, dtype=float)[:2] - s
+    length = float(np.hypot(d[0], d[1]))
+    if length > 0.0:
+        lateral = (d[0] * (xs[:, 1] - s[1]) - d[1] * (xs[:, 0] - s[0])) / length
+    else:
+        lateral = np.zeros(xs.shape[0])
+    left = max(float(lateral.max()), 0.0)
+    right = max(float(-lateral.min()), 0.0)
+    side = "left" if left > right else ("right" if right > left else "straight")
+    return {
+        "direction": direction,
+        "run": run,
+        "forward_m": forward,
+        "backward_m": backward,
+        "side": side,
+        "left_m": left,
+        "right_m": right,
+        "min_x1": float(xs[:, 0].min()),
+        "max_x1": float(xs[:, 0].max()),
+        "min_x2": float(xs[:, 1].min()),
+        "max_x2": float(xs[:, 1].max()),
+    }
+
+
+def _motion_clause(row: Mapping[str, Any]) -> str:
+    """``u1 > 0 for steps 0–26, 3.20 m forward, smallest x1 1.24 m, then ...`` of one row."""
+    m = row["motion"]
+    fwd = m["direction"] == "forward"
+    main, other = (m["forward_m"], m["backward_m"]) if fwd else (m["backward_m"], m["forward_m"])
+    parts = []
+    if m["run"] is not None:
+        a, b = m["run"]
+        parts.append(f"u1 {'>' if fwd else '<'} 0 for steps {a}–{b}")
+    parts.append(f"{main:.2f} m {m['direction']}")
+    parts.append(f"smallest x1 {m['min_x1']:.2f} m")
+    text = ", ".join(parts)
+    if round(other, 2) > 0:
+        text += f", then {other:.2f} m {'backward' if fwd else 'forward'} onto x*"
+    return text
+
+
+def parking_statement(rows: Sequence[Mapping[str, Any]], case: int | None = None) -> str:
+    """The README's sentence on the parallel-parking case, written from the rows' facts.
+
+    Parameters
+    ----------
+    rows : sequence of mapping
+        Rows of :func:`summarize_run` (with ``motion``); those of ``case`` are used.
+    case : int, optional
+        The case described; default the parallel-parking start (26), case 3.
+
+    Returns
+    -------
+    str
+        One sentence, e.g. "In the parallel-parking case both horizons drive forward around
+        the left of the line from x0 to x* (N = 1: u1 > 0 for steps 0–26, ...)."
+
+    Raises
+    ------
+    ValueError
+        If no row has that case.
+    """
+    case = PARKING_CASE if case is None else int(case)
+    mine = sorted((r for r in rows if r["case"] == case), key=lambda r: r["N"])
+    if not mine:
+        raise ValueError(f"no row of case {case}")
+    how = {(r["motion"]["direction"], r["motion"]["side"]) for r in mine}
+    line = "of the line from x0 to x*"
+    if len(how) == 1:
+        direction, side = how.pop()
+        who = (
+            f"N = {mine[0]['N']} drives"
+            if len(mine) == 1
+            else ("both horizons drive" if len(mine) == 2 else "every horizon drives")
+        )
+        if len(mine) == 1:
+            detail = _motion_clause(mine[0])
+        else:
+            detail = "; ".join(f"N = {r['N']}: {_motion_clause(r)}" for r in mine)
+        return f"In the parallel-parking case {who} {direction} around the {side} {line} ({detail})."
+    each = "; ".join(
+        f"N = {r['N']} drives {r['motion']['direction']} around the {r['motion']['side']} "
+        f"({_motion_clause(r)})"
+        for r in mine
+    )
+    return f"In the parallel-parking case (sides {line}), {each}."
+
+
 def summarize_run(
     cl: Any,
     *,
@@ -449,7 +601,8 @@ def summarize_run(
         Keys ``case``, ``label``, ``x0``, ``N``, ``steps``, ``V0``,
         ``settle_step``, ``final_error``, ``decrease_held``, ``min_margin``,
         ``fallbacks``, ``median_step_us``, ``max_step_us``, ``max_violation``,
-        ``beta_satisfies_theorem``.
+        ``beta_satisfies_theorem`` and ``motion`` (:func:`motion_facts`; the
+        sampling period is ``constants["dt"]`` if given, else :data:`DT`).
     """
     x = np.asarray(cl.x, dtype=float)
     value = np.asarray(cl.value, dtype=float)
@@ -476,6 +629,9 @@ def summarize_run(
         "max_step_us": float(np.max(times) * 1e6) if times.size else math.nan,
         "max_violation": float(cl.max_violation),
         "beta_satisfies_theorem": bool(constants["beta_satisfies_theorem"]),
+        "motion": motion_facts(
+            x, cl.u, target=target, dt=float(constants.get("dt", DT))
+        ),
     }
 
 
@@ -504,20 +660,19 @@ def _yes_no(v: Any) -> str:
     return "yes" if v else "no"
 
 
-# (header, formatter of the row, right-aligned)
+# (header, formatter of the row, right-aligned); the rows are in the order of the cases, and
+# what the headers abbreviate is said by table_footer.
 _COLUMNS: tuple[tuple[str, Any, bool], ...] = (
-    ("case", lambda r: str(r["case"]), True),
     ("x0", lambda r: str(r.get("label", "")), False),
     ("N", lambda r: str(r["N"]), True),
     ("V_N(x0)", lambda r: _fmt_float(".4f")(r["V0"]), True),
-    ("k(err<=1e-3)", _fmt_settle, True),
+    ("settle", _fmt_settle, True),
     ("final err", lambda r: _fmt_float(".2e")(r["final_error"]), True),
-    ("(25) held", lambda r: _yes_no(r["decrease_held"]), False),
+    ("(25)", lambda r: _yes_no(r["decrease_held"]), False),
     ("min margin", lambda r: _fmt_float(".2e")(r["min_margin"]), True),
     ("fallbacks", lambda r: str(r["fallbacks"]), True),
-    ("med step us", lambda r: _fmt_float(".0f")(r["median_step_us"]), True),
-    ("max step us", lambda r: _fmt_float(".0f")(r["max_step_us"]), True),
-    ("beta>=q/r", lambda r: _yes_no(r["beta_satisfies_theorem"]), False),
+    ("med us", lambda r: _fmt_float(".0f")(r["median_step_us"]), True),
+    ("max us", lambda r: _fmt_float(".0f")(r["max_step_us"]), True),
 )
 
 
@@ -550,6 +705,43 @@ def format_table(rows: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(out)
 
 
+def table_footer(summary: Mapping[str, Any]) -> str:
+    """The lines printed under :func:`format_table`: what the columns mean, Theorem 6's condition.
+
+    Parameters
+    ----------
+    summary : mapping
+        The result of :func:`run` (``rows``, ``constants``, ``tolerances``).
+
+    Returns
+    -------
+    str
+        Lines of at most 100 characters (no trailing newline).
+    """
+    rows = summary["rows"]
+    tol = summary.get("tolerances", {}).get("convergence", CONVERGENCE_TOL)
+    k = summary.get("constants", {})
+    held = {bool(r["beta_satisfies_theorem"]) for r in rows}
+    if held == {False}:
+        theorem = (
+            f"beta = {BETA:g} < q/r = {k.get('beta_min', math.nan):.1f}: Theorem 6's condition "
+            "does not hold; (25) is checked numerically."
+        )
+    elif held == {True}:
+        theorem = "beta >= q/r in every run: Theorem 6 guarantees (25)."
+    else:
+        theorem = "beta >= q/r in some runs only (see summary.json, beta_satisfies_theorem)."
+    return "\n".join(
+        [
+            f"settle: the step from which ||x_k - x*|| <= {tol:g}; (25): the value decrease held "
+            "at every step;",
+            "min margin: its smallest margin; med/max us: step times in microseconds (max: the "
+            "cold step 0).",
+            theorem,
+        ]
+    )
+
+
 # --- the experiment ----------------------------------------------------------------------
 
 
@@ -578,6 +770,7 @@ def run(
     progress: bool = True,
     *,
     print_table: bool = True,
+    animate: bool = False,
 ) -> dict[str, Any]:
     """Run the Section VI experiment and write its summary and figures.
 
@@ -599,13 +792,21 @@ def run(
         Print one progress line per run to stderr.
     print_table : bool, default True
         Print the result table to stdout.
+    animate : bool, default False
+        Also write ``paper.gif`` (:func:`tmpc_studies.animate.animate`): the closed loops
+        side by side per horizon, with the plan at every step (a cold solve of OCP (18)
+        from every closed-loop state, :func:`tmpc_studies.animate.plans_along`; about
+        30 s on the 2-core machine).
 
     Returns
     -------
     dict
         The content of ``summary.json``: keys ``experiment``, ``parameters``,
         ``constants``, ``paper_printed``, ``note``, ``tolerances``, ``rows``,
-        ``all_decrease_held``, ``all_converged``, ``files``.
+        ``all_decrease_held``, ``all_converged``, ``statements`` (sentences of the
+        README written from the rows, :func:`parking_statement`), ``files``; with
+        ``animate``, also ``animation`` (what :func:`tmpc_studies.animate.animate`
+        reports).
 
     Raises
     ------
@@ -628,8 +829,10 @@ def run(
 
     rows: list[dict[str, Any]] = []
     traces: list[dict[str, Any]] = []
+    loops: list[dict[str, Any]] = []
     constants: dict[str, Any] = {}
     ws_vertices = None
+    radius = 0.0
     n_runs = len(INITIAL_STATES) * len(hs)
     for i, x0 in enumerate(INITIAL_STATES, start=1):
         for n in hs:
@@ -637,6 +840,8 @@ def run(
             if not constants:
                 constants = {k: _jsonable(v) for k, v in ctrl.constants().items()}
                 ws_vertices = np.asarray(ctrl.workspace.vertices, dtype=float)
+                # the footprint (tmpc.Robot(..., radius=...)) where the core has one
+                radius = float(getattr(ctrl.robot, "radius", 0.0) or 0.0)
             t0 = time.perf_counter()
             cl = tmpc.simulate(ctrl, np.array(x0), steps=steps)
             wall = time.perf_counter() - t0
@@ -659,6 +864,16 @@ def run(
                     "wheel_speeds": np.asarray(cl.wheel_speeds, dtype=float),
                 }
             )
+            if animate:
+                loops.append(
+                    {
+                        "x": np.asarray(cl.x, dtype=float),
+                        "u": np.asarray(cl.u, dtype=float),
+                        "ctrl": ctrl,
+                        "case": i,
+                        "N": n,
+                    }
+                )
             if progress:
                 print(
                     f"[tmpc paper] run {len(rows)}/{n_runs}: case {i} {CASE_LABELS[i - 1]}, "
@@ -703,8 +918,14 @@ def run(
         "rows": rows,
         "all_decrease_held": all(r["decrease_held"] for r in rows),
         "all_converged": all(r["settle_step"] is not None for r in rows),
+        "statements": {},
         "files": {"summary": SUMMARY, "fig3": FIG3, "fig4": FIG4},
     }
+    if any(r["case"] == PARKING_CASE for r in rows):
+        summary["statements"]["parking"] = parking_statement(rows)
+    if animate:
+        summary["animation"] = _write_animation(out / GIF, loops, ws_vertices, progress)
+        summary["files"]["animation"] = GIF
     summary = _jsonable(summary)
     with open(out / SUMMARY, "w", encoding="utf-8") as fh:
         json.dump(summary, fh, indent=2, allow_nan=False, ensure_ascii=False)
@@ -712,10 +933,52 @@ def run(
 
     labels = {i: f"case {i}: {lab}" for i, lab in enumerate(CASE_LABELS, start=1)}
     plots.plot_fig3(
-        out / FIG3, traces, workspace=ws_vertices, target=TARGET, case_labels=labels
+        out / FIG3,
+        traces,
+        workspace=ws_vertices,
+        target=TARGET,
+        case_labels=labels,
+        footprint_radius=radius,
     )
     plots.plot_fig4(out / FIG4, traces, omega_max=OMEGA_MAX, case_labels=labels)
 
     if print_table:
         print(format_table(rows), flush=True)
+        print(table_footer(summary), flush=True)
     return summary
+
+
+def _write_animation(
+    path: Path, loops: Sequence[Mapping[str, Any]], vertices: Any, progress: bool
+) -> dict[str, Any]:
+    """Write the paper's GIF: one panel per horizon, the three cases in their colours."""
+    from tmpc_studies import animate as anim
+
+    items = []
+    bar = anim.Progress("tmpc paper: plans", len(loops), enabled=progress)
+    for lp in loops:
+        plans, mismatch = anim.plans_along(lp["ctrl"], lp["x"], lp["u"])
+        items.append(
+            {
+                "x": lp["x"],
+                "plans": plans,
+                "plan_mismatch": mismatch,
+                "panel": f"N = {lp['N']}",
+                "color": f"C{(int(lp['case']) - 1) % 10}",
+                "label": f"case {lp['case']}: {CASE_LABELS[int(lp['case']) - 1]}",
+            }
+        )
+        bar.update(note=f"case {lp['case']}, N = {lp['N']}")
+    report = anim.animate(
+        items,
+        vertices,
+        path,
+        target=TARGET,
+        robot=loops[0]["ctrl"].robot if loops else None,
+        dt=DT,
+        progress=progress,
+    )
+    report["plan_mismatch_max"] = max(
+        (float(np.max(it["plan_mismatch"], initial=0.0)) for it in items), default=0.0
+    )
+    return report

@@ -148,7 +148,7 @@ class Robot:
     Attributes:
         wheel_diameter: ``d`` in metres.
         track_width: ``b`` in metres.
-        omega_max: largest wheel angular speed ``omega_max`` in 1/s.
+        omega_max: largest wheel angular speed ``omega_max`` in rad/s.
     """
 
     wheel_diameter: float

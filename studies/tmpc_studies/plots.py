@@ -36,20 +36,30 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Polygon
+from matplotlib.patches import Circle, Polygon
 
 __all__ = [
     "LINESTYLES",
+    "LOG_FLOOR",
+    "MIN_GAP",
+    "figure3",
+    "figure4",
     "horizon_styles",
     "plot_fig3",
     "plot_fig4",
     "robot_triangle",
+    "thin_poses",
 ]
 
 #: Line styles given to the horizons in increasing order (paper: N=1 solid, N=5 dashed).
 LINESTYLES: tuple[str, ...] = ("-", "--", ":", "-.")
 #: Resolution of the written PNG files.
 DPI: int = 150
+#: Figure 4 (a2): values of ``V_N`` below this floor are drawn at it (they are the accuracy
+#: floor of the converged loops, state errors of 1e-6 and less, not information).
+LOG_FLOOR: float = 1e-12
+#: Figure 3: a robot within this distance [m] of the previous one drawn is left out.
+MIN_GAP: float = 0.12
 
 
 def _color(case: int) -> str:
@@ -103,6 +113,40 @@ def robot_triangle(pose: Sequence[float], size: float) -> np.ndarray:
     )
 
 
+def thin_poses(poses: np.ndarray, min_gap: float) -> np.ndarray:
+    """Indices of the poses to draw: the first, then each one at least ``min_gap`` away.
+
+    A pose is kept when its position is at least ``min_gap`` [m] from the last pose kept
+    (Euclidean distance of ``(x1, x2)``), so a robot turning on the spot, or standing at the
+    target, is drawn once instead of piled up.
+
+    Parameters
+    ----------
+    poses : ndarray of shape (n, 3)
+        Poses in drawing order.
+    min_gap : float
+        Smallest distance between drawn robots [m]; 0 keeps every pose.
+
+    Returns
+    -------
+    ndarray of int
+        Increasing indices into ``poses``, starting with 0 (empty for no poses).
+
+    Raises
+    ------
+    ValueError
+        If ``min_gap`` is negative or not finite.
+    """
+    if not (np.isfinite(min_gap) and min_gap >= 0):
+        raise ValueError(f"min_gap must be finite and >= 0, got {min_gap}")
+    p = np.asarray(poses, dtype=float).reshape(-1, 3)
+    keep: list[int] = []
+    for i in range(p.shape[0]):
+        if not keep or np.hypot(*(p[i, :2] - p[keep[-1], :2])) >= min_gap:
+            keep.append(i)
+    return np.array(keep, dtype=int)
+
+
 def _array(trace: Mapping[str, Any], key: str, ncols: int | None) -> np.ndarray:
     """Read ``trace[key]`` as a float array with ``ncols`` columns (1-D if None)."""
     if key not in trace:
@@ -136,9 +180,28 @@ def _label(case: int, case_labels: Mapping[int, str] | None) -> str:
 
 
 def _draw_robot(
-    ax: Axes, pose: np.ndarray, size: float, color: str, filled: bool, zorder: float = 3
+    ax: Axes,
+    pose: np.ndarray,
+    size: float,
+    color: str,
+    filled: bool,
+    zorder: float = 3,
+    radius: float = 0.0,
 ) -> None:
-    """Draw the robot triangle at ``pose``: filled, or hollow with a coloured edge."""
+    """Draw the robot triangle at ``pose``: filled, or hollow with a coloured edge; with
+    ``radius > 0`` also its footprint disk (translucent)."""
+    if radius > 0:
+        ax.add_patch(
+            Circle(
+                (float(pose[0]), float(pose[1])),
+                radius,
+                facecolor=color,
+                edgecolor=color,
+                alpha=0.15,
+                linewidth=0.6,
+                zorder=zorder - 0.5,
+            )
+        )
     ax.add_patch(
         Polygon(
             robot_triangle(pose, size),
@@ -183,32 +246,72 @@ def _legend_handles(
     cases: Sequence[int],
     styles: Mapping[int, str],
     case_labels: Mapping[int, str] | None,
+    robots: bool = False,
 ) -> list[Line2D]:
-    """Legend entries: one colour per case, one line style per horizon."""
+    """Legend entries: one colour per case, one line style per horizon; with ``robots``, the
+    horizon entries show the robot (filled for the smallest horizon, hollow otherwise) and
+    the target pose gets its black outline."""
     handles = [
         Line2D([], [], color=_color(c), linewidth=2.0, label=_label(c, case_labels))
         for c in cases
     ]
-    handles += [
-        Line2D([], [], color="black", linestyle=ls, linewidth=1.4, label=f"N = {n}")
-        for n, ls in styles.items()
-    ]
+    first = min(styles) if styles else None
+    for n, ls in styles.items():
+        if robots:
+            filled = n == first
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color="black",
+                    linestyle=ls,
+                    linewidth=1.4,
+                    marker=">",
+                    markersize=8,
+                    markerfacecolor="0.35" if filled else "white",
+                    markeredgecolor="0.35",
+                    label=f"N = {n}: {'solid' if ls == '-' else 'dashed' if ls == '--' else 'dotted'}"
+                    f" line, robot {'filled' if filled else 'hollow'}",
+                )
+            )
+        else:
+            handles.append(
+                Line2D([], [], color="black", linestyle=ls, linewidth=1.4, label=f"N = {n}")
+            )
     handles.append(
         Line2D(
             [],
             [],
             color="black",
-            marker="*",
+            marker=">" if robots else "*",
+            markerfacecolor="none",
             linestyle="none",
             markersize=10,
-            label="target x*",
+            label="target pose x* (black outline, star)" if robots else "target x*",
         )
     )
     return handles
 
 
 def plot_fig3(
-    path: str | Path,
+    path: str | Path, traces: Sequence[Mapping[str, Any]], **kwargs: Any
+) -> Path:
+    """Write figure 3 (:func:`figure3`) to the PNG file ``path``; return ``path``."""
+    out = Path(path)
+    figure3(traces, **kwargs).savefig(out, dpi=DPI)
+    return out
+
+
+def plot_fig4(
+    path: str | Path, traces: Sequence[Mapping[str, Any]], **kwargs: Any
+) -> Path:
+    """Write figure 4 (:func:`figure4`) to the PNG file ``path``; return ``path``."""
+    out = Path(path)
+    figure4(traces, **kwargs).savefig(out, dpi=DPI)
+    return out
+
+
+def figure3(
     traces: Sequence[Mapping[str, Any]],
     *,
     workspace: np.ndarray,
@@ -216,18 +319,21 @@ def plot_fig3(
     robot_every: int = 10,
     robot_size: float = 0.16,
     case_labels: Mapping[int, str] | None = None,
-) -> Path:
-    """Write figure 3: (a) predicted trajectories at ``k = 0``, (b) closed loops.
+    min_gap: float = MIN_GAP,
+    footprint_radius: float = 0.0,
+) -> Figure:
+    """Figure 3: (a) predicted trajectories at ``k = 0``, (b) closed loops.
 
     In (a) the robot is drawn at every state of the prediction (``N + 4`` steps
-    after the initial state); in (b) every ``robot_every`` steps. Colours tell the
-    cases apart, line styles the horizons (the smallest solid, the next dashed);
-    the robot is drawn filled for the smallest horizon and hollow otherwise.
+    after the initial state); in (b) every ``robot_every`` steps. In both, a robot
+    within ``min_gap`` of the previous one drawn of its trace is left out
+    (:func:`thin_poses`: where the robot turns on the spot or stands at the target).
+    Colours tell the cases apart, line styles the horizons (the smallest solid, the
+    next dashed); the robot is drawn filled for the smallest horizon and hollow
+    otherwise, the target pose as a black outline with a star. The legend says so.
 
     Parameters
     ----------
-    path : str or Path
-        PNG file to write.
     traces : sequence of mapping
         Traces with the keys ``case``, ``N``, ``predicted_x`` and ``x`` (see the
         module docstring).
@@ -241,18 +347,26 @@ def plot_fig3(
         Drawn robot length [m].
     case_labels : mapping, optional
         ``{case: label}`` for the legend.
+    min_gap : float, default 0.12
+        Smallest distance [m] between drawn robots of one trace; 0 draws them all.
+    footprint_radius : float, default 0
+        With ``> 0``, each drawn robot also gets its footprint disk of this radius [m]
+        (``tmpc.Robot(..., radius=...)``).
 
     Returns
     -------
-    Path
-        ``path``.
+    matplotlib.figure.Figure
+        The figure (Agg canvas; :func:`plot_fig3` writes it).
 
     Raises
     ------
     ValueError
-        On missing keys or wrongly shaped arrays.
+        On missing keys, wrongly shaped arrays, or a negative ``min_gap`` or
+        ``footprint_radius``.
     """
     _check_traces(traces)
+    if not (np.isfinite(footprint_radius) and footprint_radius >= 0):
+        raise ValueError(f"footprint_radius must be finite and >= 0, got {footprint_radius}")
     ws = np.asarray(workspace, dtype=float)
     if ws.ndim != 2 or ws.shape[1] != 2 or ws.shape[0] < 3:
         raise ValueError(
@@ -266,7 +380,7 @@ def plot_fig3(
     styles = horizon_styles([t["N"] for t in traces])
     first = min(styles)
 
-    fig = Figure(figsize=(12.0, 6.4), layout="constrained")
+    fig = Figure(figsize=(12.0, 7.4), layout="constrained")
     ax_a, ax_b = fig.subplots(1, 2)
     for ax in (ax_a, ax_b):
         _draw_scene(ax, ws, tgt, robot_size)
@@ -277,57 +391,60 @@ def plot_fig3(
         ax_a.plot(
             pred[:, 0], pred[:, 1], color=color, linestyle=ls, linewidth=1.5, zorder=2
         )
-        for pose in pred:
-            _draw_robot(ax_a, pose, robot_size, color, filled)
+        for pose in pred[thin_poses(pred, min_gap)]:
+            _draw_robot(ax_a, pose, robot_size, color, filled, radius=footprint_radius)
         x = _array(t, "x", 3)
         ax_b.plot(x[:, 0], x[:, 1], color=color, linestyle=ls, linewidth=1.5, zorder=2)
-        for pose in x[::robot_every]:
-            _draw_robot(ax_b, pose, robot_size, color, filled)
-    ax_a.set_title("(a) predicted trajectories at k = 0 (robot at every step)")
-    ax_b.set_title(f"(b) closed-loop trajectories (robot every {robot_every} steps)")
+        sampled = x[::robot_every]
+        for pose in sampled[thin_poses(sampled, min_gap)]:
+            _draw_robot(ax_b, pose, robot_size, color, filled, radius=footprint_radius)
+    gap = f", none within {min_gap:g} m of the previous" if min_gap > 0 else ""
+    ax_a.set_title(f"(a) predicted trajectories at k = 0\n(robot at every step{gap})")
+    ax_b.set_title(
+        f"(b) closed-loop trajectories\n(robot every {robot_every} steps{gap})"
+    )
     cases = sorted({int(t["case"]) for t in traces})
     fig.legend(
-        handles=_legend_handles(cases, styles, case_labels),
+        handles=_legend_handles(cases, styles, case_labels, robots=True),
         loc="outside lower center",
-        ncol=min(6, len(cases) + len(styles) + 1),
+        ncol=3,
         frameon=False,
     )
-    out = Path(path)
-    fig.savefig(out, dpi=DPI)
-    return out
+    return fig
 
 
-def plot_fig4(
-    path: str | Path,
+def figure4(
     traces: Sequence[Mapping[str, Any]],
     *,
     omega_max: float,
     case_labels: Mapping[int, str] | None = None,
-) -> Path:
-    """Write figure 4: (a) ``V_N`` along the closed loops, (b) wheel speeds.
+    log_floor: float = LOG_FLOOR,
+) -> Figure:
+    """Figure 4: (a) ``V_N`` along the closed loops, (b) wheel speeds.
 
-    (a) has two panels, linear and logarithmic ``V_N(x_k)``; non-positive values
-    are left out of the log panel. Colours tell the cases apart, line styles the
-    horizons. (b) has one panel per case (rows) and horizon (columns) with
-    ``omega_1`` solid and ``omega_2`` dotted, drawn as the piecewise-constant
-    signals they are, and the limits ``+-omega_max``.
+    (a) has two panels, (a1) linear and (a2) logarithmic ``V_N(x_k)``; in (a2)
+    values below ``log_floor`` (zero included) are drawn at the floor, which the
+    panel's title and a grey line state. Colours tell the cases apart, line styles
+    the horizons. (b) has one panel per case (rows) and horizon (columns) with
+    ``omega_1`` solid and ``omega_2`` dotted in rad/s, drawn as the
+    piecewise-constant signals they are, and the limits ``+-omega_max``.
 
     Parameters
     ----------
-    path : str or Path
-        PNG file to write.
     traces : sequence of mapping
         Traces with the keys ``case``, ``N``, ``value`` and ``wheel_speeds``
         (see the module docstring).
     omega_max : float
-        Wheel speed bound [1/s], drawn as limit lines.
+        Wheel speed bound [rad/s], drawn as limit lines.
     case_labels : mapping, optional
         ``{case: label}`` for legends and panel titles.
+    log_floor : float, default 1e-12
+        Floor of the log panel (> 0).
 
     Returns
     -------
-    Path
-        ``path``.
+    matplotlib.figure.Figure
+        The figure (Agg canvas; :func:`plot_fig4` writes it).
 
     Raises
     ------
@@ -338,6 +455,8 @@ def plot_fig4(
     _check_traces(traces)
     if not omega_max > 0:
         raise ValueError(f"omega_max must be positive, got {omega_max}")
+    if not (np.isfinite(log_floor) and log_floor > 0):
+        raise ValueError(f"log_floor must be finite and positive, got {log_floor}")
     styles = horizon_styles([t["N"] for t in traces])
     cases = sorted({int(t["case"]) for t in traces})
     hs = sorted(styles)
@@ -363,10 +482,14 @@ def plot_fig4(
             "linewidth": 1.5,
         }
         ax_lin.plot(k, v, **kw)
-        ax_log.plot(k, np.where(v > 0, v, np.nan), **kw)
+        ax_log.plot(k, np.where(np.isfinite(v), np.maximum(v, log_floor), np.nan), **kw)
     ax_log.set_yscale("log")
-    ax_lin.set_title(r"(a) optimal value $V_N(x_k)$")
-    ax_log.set_title(r"(a) optimal value $V_N(x_k)$, log scale")
+    ax_log.axhline(log_floor, color="0.5", linewidth=0.8, linestyle=":")
+    ax_log.set_ylim(bottom=0.3 * log_floor)
+    ax_lin.set_title(r"(a1) optimal value $V_N(x_k)$")
+    ax_log.set_title(
+        rf"(a2) $V_N(x_k)$, log scale; values below {log_floor:.0e} drawn at {log_floor:.0e}"
+    )
     for ax in (ax_lin, ax_log):
         ax.set_xlabel("k")
         ax.set_ylabel(r"$V_N(x_k)$")
@@ -385,7 +508,7 @@ def plot_fig4(
             ax.set_title(f"(b) {_label(case, case_labels)}, N = {n}", fontsize=9)
             ax.grid(True, linewidth=0.3, alpha=0.5)
             if j == 0:
-                ax.set_ylabel(r"$\omega_{1,2}$ [1/s]")
+                ax.set_ylabel(r"$\omega_{1,2}$ [rad/s]")
             if i == len(cases) - 1:
                 ax.set_xlabel("k")
             t = grid.get((case, n))
@@ -426,6 +549,4 @@ def plot_fig4(
             loc="outside lower center",
             frameon=False,
         )
-    out = Path(path)
-    fig.savefig(out, dpi=DPI)
-    return out
+    return fig

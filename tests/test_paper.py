@@ -393,7 +393,8 @@ def test_run_pipeline_on_a_stand_in_extension(
     monkeypatch.setattr(paper, "_tmpc", lambda: fake)
     summary = paper.run(tmp_path / "out", steps=20, horizons=(1, 5), progress=True)
     cap = capsys.readouterr()
-    assert cap.err.count("[tmpc paper]") == 6
+    assert cap.err.count("[tmpc paper] run ") == 6
+    assert cap.err.count("[tmpc paper] writing fig3.png and fig4.png") == 1
     for label in paper.CASE_LABELS:
         assert label in cap.out
     assert [c.horizon for c in fake.made] == [1, 5, 1, 5, 1, 5]
@@ -548,7 +549,8 @@ def paper_cli_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
     assert proc.returncode == 0, (
         f"exit {proc.returncode}\nstdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
     )
-    assert proc.stderr.count("[tmpc paper]") == 6  # progress lines
+    assert proc.stderr.count("[tmpc paper] run ") == 6  # progress lines
+    assert proc.stderr.count("[tmpc paper] writing") == 1
     return out, proc.stdout
 
 
@@ -751,7 +753,7 @@ def test_cli_paper_quick_with_the_extension(tmp_path: Path) -> None:
         capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr
-    assert proc.stderr.count("[tmpc paper]") == 3
+    assert proc.stderr.count("[tmpc paper] run ") == 3
     summary = json.loads((tmp_path / "summary.json").read_text(encoding="utf-8"))
     assert [(r["case"], r["N"], r["steps"]) for r in summary["rows"]] == [
         (c, 1, 30) for c in (1, 2, 3)
@@ -759,8 +761,11 @@ def test_cli_paper_quick_with_the_extension(tmp_path: Path) -> None:
     assert summary["all_decrease_held"]
     for name in ("fig3.png", "fig4.png"):
         assert_png_not_blank(tmp_path / name)
-    table = [line for line in proc.stdout.splitlines() if not line.startswith("wrote ")]
-    assert max(len(line) for line in table) <= 100
+    lines = proc.stdout.splitlines()
+    assert [ln for ln in lines if ln.startswith("wrote ")] == [
+        f"wrote {tmp_path / name}" for name in ("summary.json", "fig3.png", "fig4.png")
+    ]
+    assert max(len(line) for line in lines if not line.startswith("wrote ")) <= 100
 
 
 # --- the README's paper section against the experiment's output ------------------------------
@@ -891,6 +896,8 @@ def test_fig3_legend_explains_the_robots_and_thins_them() -> None:
     disk = plots.figure3(traces, workspace=ws, target=paper.TARGET, footprint_radius=0.2)
     circles = [p for p in disk.axes[0].patches if type(p).__name__ == "Circle"]
     assert len(circles) == want and all(c.get_radius() == 0.2 for c in circles)
+    assert "footprint disk, radius 0.2 m" in [t.get_text() for t in disk.legends[0].get_texts()]
+    assert "footprint" not in legend
 
 
 def test_fig4_titles_units_and_log_floor() -> None:

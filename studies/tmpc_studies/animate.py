@@ -306,7 +306,7 @@ def animate(
     if radius > 0:
         handles.append(Line2D([], [], color="0.3", marker="o", linestyle="none", alpha=0.4,
                               markersize=8, label=f"footprint, radius {radius:g} m"))
-    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 3),
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 3 if len(panels) > 1 else 2),
                fontsize=7, frameon=False)
     title = fig.suptitle("", fontsize=10)
 

@@ -799,4 +799,4 @@ def main(argv=None, prog: str = "python -m tmpc_studies bench peers") -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(prog="python -m tmpc_studies.bench_peers"))

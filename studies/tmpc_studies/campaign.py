@@ -2957,7 +2957,7 @@ def format_summary(
         ]
     if files:
         out += ["", "full tables: " + str(files.get("markdown", "campaign.md"))]
-        out += ["wrote " + ", ".join(str(p) for p in files.values())]
+        out += [f"wrote {p}" for p in files.values()]
     return "\n".join(out)
 
 
@@ -3107,7 +3107,7 @@ def main(
     return 0 if ok or not ns.check else 1
 
 
-def _wrap(line: str) -> str:
+def _fill_line(line: str) -> str:
     """Wrap a summary line at :data:`SUMMARY_WIDTH` columns, continuation lines indented."""
     import textwrap
 
@@ -3146,9 +3146,9 @@ def _main_edges(ns: argparse.Namespace) -> int:
         return 2
     paths = write_edges_report(report, ns.out)
     print("edges study:")
-    print("\n".join(_wrap(line) for line in edges_headline(report)))
+    print("\n".join(_fill_line(line) for line in edges_headline(report)))
     for m, n in report["summary"]["messages"][:5]:
-        print(_wrap(f"  {n} x {m[:200]}"))
+        print(_fill_line(f"  {n} x {m[:200]}"))
     print(f"full tables: {paths['markdown']}")
-    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    print("\n".join(f"wrote {p}" for p in paths.values()))
     return 0 if edges_ok(report) or not ns.check else 1

@@ -130,8 +130,7 @@ def _cmd_paper(ns: argparse.Namespace) -> int:
     print(paper.format_table(summary["rows"]))
     print(paper.table_footer(summary))
     out = Path(ns.out)
-    files = ", ".join(str(out / name) for name in summary["files"].values())
-    print(f"wrote {files}")
+    print("\n".join(f"wrote {out / name}" for name in summary["files"].values()))
     return 0
 
 

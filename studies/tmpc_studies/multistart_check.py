@@ -762,4 +762,4 @@ def main(argv=None, prog: str = "python -m tmpc_studies bench multistart") -> in
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(prog="python -m tmpc_studies.multistart_check"))

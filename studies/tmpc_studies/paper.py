@@ -789,7 +789,8 @@ def run(
     horizons : sequence of int, default (1, 5)
         Prediction horizons ``N`` (each ``>= 1``).
     progress : bool, default True
-        Print one progress line per run to stderr.
+        Print one progress line per run to stderr, one before the figures are drawn, and
+        with ``animate`` the counters of the plans and frames.
     print_table : bool, default True
         Print the result table to stdout.
     animate : bool, default False
@@ -932,6 +933,8 @@ def run(
         fh.write("\n")
 
     labels = {i: f"case {i}: {lab}" for i, lab in enumerate(CASE_LABELS, start=1)}
+    if progress:
+        print(f"[tmpc paper] writing {FIG3} and {FIG4}", file=sys.stderr, flush=True)
     plots.plot_fig3(
         out / FIG3,
         traces,

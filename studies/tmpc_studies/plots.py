@@ -404,8 +404,22 @@ def figure3(
         f"(b) closed-loop trajectories\n(robot every {robot_every} steps{gap})"
     )
     cases = sorted({int(t["case"]) for t in traces})
+    handles = _legend_handles(cases, styles, case_labels, robots=True)
+    if footprint_radius > 0:
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color="0.35",
+                marker="o",
+                markersize=11,
+                alpha=0.3,
+                linestyle="none",
+                label=f"footprint disk, radius {footprint_radius:g} m",
+            )
+        )
     fig.legend(
-        handles=_legend_handles(cases, styles, case_labels, robots=True),
+        handles=handles,
         loc="outside lower center",
         ncol=3,
         frameon=False,

@@ -91,6 +91,15 @@ def test_setups_are_valid_and_as_described() -> None:
             assert 0.0 < d <= 0.2
 
 
+def test_hexagon_keeps_the_starts_it_had_as_pentagon() -> None:
+    """Renamed for what it is; seeded by its old name, so the recorded runs still apply."""
+    hexagon = C.SETUPS["hexagon"]
+    old = replace(hexagon, name="pentagon", seed_key=None)
+    np.testing.assert_array_equal(C.sample_starts(hexagon, 50), C.sample_starts(old, 50))
+    renamed = replace(hexagon, seed_key=None)  # without the key the starts would change
+    assert not np.array_equal(C.sample_starts(renamed, 50), C.sample_starts(old, 50))
+
+
 # --- one closed loop ------------------------------------------------------------------------
 
 

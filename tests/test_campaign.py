@@ -621,6 +621,9 @@ def test_edges_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert {p.name for p in out.iterdir()} == {"edges.json", "edges.md"}
     text = capsys.readouterr().out
     assert "edges study:" in text and "- closed loops: 8 (8 with" in text
+    # a summary that fits 100 columns (the file names aside); the tables are in edges.md
+    assert max(len(ln) for ln in text.splitlines() if not ln.startswith(("wrote ", "full tables"))) <= 100
+    assert f"full tables: {out / 'edges.md'}" in text and "| family |" in (out / "edges.md").read_text()
     assert json.loads((out / "edges.json").read_text())["config"]["targets"] == 1
     assert C.main([*argv, "--faults"]) == 2
     assert C.main([*argv, "--families", "nope"]) == 2

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 import random
+import re
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -48,7 +49,7 @@ def local_report() -> dict[str, Any]:
 @pytest.fixture(scope="module")
 def fault_report() -> dict[str, Any]:
     return C.run_faults(
-        setups=("paper", "pentagon"), horizons=(1,), starts=2, workers=2, progress=False
+        setups=("paper", "hexagon"), horizons=(1,), starts=2, workers=2, progress=False
     )
 
 
@@ -77,7 +78,8 @@ def test_starts_are_seeded_uniform_in_x_and_e(name: str) -> None:
 
 def test_setups_are_valid_and_as_described() -> None:
     assert len(C.SETUPS) >= 3
-    assert len(C.SETUPS["pentagon"].vertices) >= 5
+    assert len(C.SETUPS["hexagon"].vertices) == 6  # a hexagon (not tmpc.setup("pentagon"))
+    assert len(tmpc.setup("pentagon")["vertices"]) == 5
     w = np.array(C.SETUPS["wide"].vertices)
     assert np.ptp(w[:, 0]) != np.ptp(w[:, 1])  # non-square rectangle
     assert C.SETUPS["wide"].dt != C.SETUPS["paper"].dt
@@ -89,11 +91,20 @@ def test_setups_are_valid_and_as_described() -> None:
             assert 0.0 < d <= 0.2
 
 
+def test_hexagon_keeps_the_starts_it_had_as_pentagon() -> None:
+    """Renamed for what it is; seeded by its old name, so the recorded runs still apply."""
+    hexagon = C.SETUPS["hexagon"]
+    old = replace(hexagon, name="pentagon", seed_key=None)
+    np.testing.assert_array_equal(C.sample_starts(hexagon, 50), C.sample_starts(old, 50))
+    renamed = replace(hexagon, seed_key=None)  # without the key the starts would change
+    assert not np.array_equal(C.sample_starts(renamed, 50), C.sample_starts(old, 50))
+
+
 # --- one closed loop ------------------------------------------------------------------------
 
 
 def test_closed_loop_reproduces_simulate() -> None:
-    s = C.SETUPS["pentagon"]
+    s = C.SETUPS["hexagon"]
     ctrl = s.controller(3)
     x0 = C.sample_starts(s, 1, seed=3)[0]
     rec = C.closed_loop(ctrl, s, x0, 60)
@@ -118,7 +129,7 @@ def test_outside_x_raises_and_the_campaign_clips() -> None:
         ctrl.step([2.0 + 1e-6, 0.0, 0.0])
     # noise of 3 cm at a target 3.3 cm from an edge: measurements outside C are projected,
     # never an error
-    s = C.SETUPS["pentagon"]
+    s = C.SETUPS["hexagon"]
     case = C.Case("edge_noise", "test", noise=0.03)
     rng = np.random.default_rng(0)
     rec = C.closed_loop(s.controller(1), s, s.target, 30, case, rng)
@@ -253,10 +264,33 @@ def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         "campaign.md",
         "starts.png",
     }
-    assert "| paper | 1 | 2 | 100.0% |" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    # the full table goes to the file, the terminal gets a summary that fits 100 columns
+    assert "| paper | 1 | 2 | 100.0% |" in (out / "campaign.md").read_text()
+    assert "| paper |" not in text
+    assert max(len(line) for line in text.splitlines()) <= C.SUMMARY_WIDTH == 100
+    assert re.search(r"^paper\s+1\s+2\s+100\.0%", text, re.M), text
+    assert f"full tables: {out / 'campaign.md'}" in text
     assert tmpc_studies.cli.main(["campaign", "--out", str(out), "--setups", "nope"]) == 2
     assert C.main(["--out", str(out), "--starts", "0"]) == 2
     assert C.main([]) == 2  # --out is required
+
+
+def test_summary_fits_a_terminal(
+    local_report: dict[str, Any], fault_report: dict[str, Any]
+) -> None:
+    text = C.format_summary(local_report, fault_report, {"markdown": "DIR/campaign.md"})
+    lines = text.splitlines()
+    assert max(len(line) for line in lines) <= C.SUMMARY_WIDTH
+    # one line per (setup, N) and per fault case, the numbers of the report
+    for r in local_report["results"]:
+        pat = rf"^{r['setup']}\s+{r['horizon']}\s+{r['runs']}\s+{100 * r['converged_fraction']:.1f}%"
+        assert sum(bool(re.match(pat, line)) for line in lines) == 1, pat
+    cases = {r["case"] for r in fault_report["results"]}
+    assert sum(line.split(" ")[0] in cases for line in lines) == len(cases)
+    # the markdown table is wider: that is why it goes to the file
+    md = C.format_markdown(local_report, fault_report)
+    assert max(len(line) for line in md.splitlines()) > C.SUMMARY_WIDTH
 
 
 # --- faults and disturbances -------------------------------------------------------------------
@@ -276,7 +310,7 @@ def test_faults_keep_inputs_admissible(fault_report: dict[str, Any]) -> None:
 
 def test_faults_converge(fault_report: dict[str, Any]) -> None:
     by = {(r["case"], r["setup"]): r for r in fault_report["results"]}
-    for setup in ("paper", "pentagon"):
+    for setup in ("paper", "hexagon"):
         for case in (
             "sqp_1_iteration",
             "time_budget_1us",
@@ -307,8 +341,8 @@ def test_faults_converge(fault_report: dict[str, Any]) -> None:
 
 
 # regression: an applied sequence violated C by 2.3e-8 and the next state was rejected
-def test_nominal_loop_from_pentagon_start_756_stays_in_x() -> None:
-    s = C.SETUPS["pentagon"]
+def test_nominal_loop_from_hexagon_start_756_stays_in_x() -> None:
+    s = C.SETUPS["hexagon"]
     x0 = C.sample_starts(s, 757, seed=0)[756]
     rec = C.closed_loop(s.controller(5), s, x0, 80, index=756)
     assert rec["errors"] == [], rec["errors"]
@@ -587,6 +621,9 @@ def test_edges_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert {p.name for p in out.iterdir()} == {"edges.json", "edges.md"}
     text = capsys.readouterr().out
     assert "edges study:" in text and "- closed loops: 8 (8 with" in text
+    # a summary that fits 100 columns (the file names aside); the tables are in edges.md
+    assert max(len(ln) for ln in text.splitlines() if not ln.startswith(("wrote ", "full tables"))) <= 100
+    assert f"full tables: {out / 'edges.md'}" in text and "| family |" in (out / "edges.md").read_text()
     assert json.loads((out / "edges.json").read_text())["config"]["targets"] == 1
     assert C.main([*argv, "--faults"]) == 2
     assert C.main([*argv, "--families", "nope"]) == 2

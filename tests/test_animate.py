@@ -202,3 +202,15 @@ def test_paper_animate_writes_the_gif_of_the_six_loops(
         assert im.size == (int(2 * A.PANEL_INCHES[0] * A.DPI), int(A.PANEL_INCHES[1] * A.DPI))
     assert summary["animation"]["frames"] == 6
     assert summary["animation"]["plan_mismatch_max"] < 1e-3
+
+
+def test_footprint_radius_of_the_core_robot() -> None:
+    """With the core's footprint (``tmpc.Robot(..., radius=...)``) the disk radius is read."""
+    import tmpc
+
+    try:
+        rob = tmpc.Robot(0.1, 0.1, 5.0, radius=0.05)
+    except TypeError:
+        pytest.skip("this core has no footprint radius")
+    assert A.footprint_radius(rob) == 0.05
+    assert A.footprint_radius(tmpc.Robot(0.1, 0.1, 5.0)) == 0.0

@@ -16,7 +16,7 @@ the plan at step ``k`` (dashed, a dot per predicted state ``x_{k|k} ... x_{k+N+4
 step, so :func:`plans_along` solves OCP (18) cold (``Controller.solve``, the multistart) from
 every closed-loop state ``x_k``. That is the optimal plan from ``x_k``; where the warm step
 applied the same local minimum, its first input is the applied ``u_k``. The largest difference
-``max |u_{0|k} - u_k|`` is returned (and reported by ``paper --animate``: at most 7e-5 along the
+``max |u_{0|k} - u_k|`` is returned (and reported by ``paper --animate``: below 1e-4 along the
 Section VI loops, where the cold solve and the warm SQP stop at the same minimum within the SQP
 tolerances). A loop given without ``plans`` shows its ``predicted_x`` at ``k = 0`` only.
 

@@ -214,3 +214,24 @@ def test_footprint_radius_of_the_core_robot() -> None:
         pytest.skip("this core has no footprint radius")
     assert A.footprint_radius(rob) == 0.05
     assert A.footprint_radius(tmpc.Robot(0.1, 0.1, 5.0)) == 0.0
+
+
+def test_animate_command_with_a_footprint(tmp_path: Path) -> None:
+    import tmpc
+
+    try:
+        tmpc.Robot(0.1, 0.1, 5.0, radius=0.1)
+    except TypeError:
+        pytest.skip("this core has no footprint radius")
+    base = [sys.executable, "-m", "tmpc_studies", "animate", "--quick", "--no-plans", "--quiet"]
+    runs = {}
+    for r in ("0", "0.2"):
+        out = tmp_path / f"r{r}.gif"
+        p = subprocess.run([*base, "--radius", r, "--out", str(out)], capture_output=True, text=True, timeout=600)
+        assert p.returncode == 0, p.stderr
+        runs[r] = (p.stdout, frames_of(out))
+    assert "footprint radius 0.2 m" in runs["0.2"][0] and "footprint" not in runs["0"][0]
+    ink = {r: float(np.mean(f[0].min(axis=2) < 250)) for r, (_, f) in runs.items()}
+    assert ink["0.2"] > ink["0"] + 0.005  # three disks of 0.2 m drawn
+    bad = subprocess.run([*base, "--radius", "-1", "--out", str(tmp_path / "x.gif")], capture_output=True, text=True, timeout=600)
+    assert bad.returncode == 1 and "radius" in bad.stderr

@@ -1,7 +1,8 @@
 """Animated closed loops: the workspace, the robot, its plan at every step, the target.
 
 ``python -m tmpc_studies animate --out FILE.gif [--setup paper|pentagon] [--x0 X1 X2 X3 ...]
-[--horizons 1 5] [--steps K] [--every S] [--fps F] [--dpi D] [--quick] [--quiet]`` runs closed
+[--horizons 1 5] [--steps K] [--radius R] [--every S] [--fps F] [--dpi D] [--no-plans] [--quick]
+[--quiet]`` runs closed
 loops (:func:`tmpc.simulate`) and writes them with :func:`animate`, one panel per horizon, one
 colour per start; ``python -m tmpc_studies paper --animate`` writes the same for the six loops
 of Section VI.
@@ -306,8 +307,11 @@ def animate(
     if radius > 0:
         handles.append(Line2D([], [], color="0.3", marker="o", linestyle="none", alpha=0.4,
                               markersize=8, label=f"footprint, radius {radius:g} m"))
-    fig.legend(handles=handles, loc="lower center", ncol=min(len(handles), 3 if len(panels) > 1 else 2),
-               fontsize=7, frameon=False)
+    ncol = min(len(handles), 3 if len(panels) > 1 else 2)
+    rows = -(-len(handles) // ncol)
+    # room under the axes: tick labels and x-label (0.5 inch), then the legend's rows
+    fig.subplots_adjust(bottom=min(0.45, (0.55 + 0.15 * rows) / h_in))
+    fig.legend(handles=handles, loc="lower center", ncol=ncol, fontsize=7, frameon=False)
     title = fig.suptitle("", fontsize=10)
 
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -377,6 +381,9 @@ def build_parser(prog: str = "python -m tmpc_studies animate") -> Any:
     p.add_argument("--fps", type=cliutil.positive_int, default=FPS, help="frames per second")
     p.add_argument("--dpi", type=cliutil.positive_int, default=DPI,
                    help="dots per inch (a panel is 4.0 x 4.4 inches)")
+    p.add_argument("--radius", type=float, default=0.0, metavar="R",
+                   help="footprint radius [m] of the robot (tmpc.Robot(..., radius=R)); the "
+                   "controller keeps the disk inside C, the frames draw it")
     p.add_argument("--no-plans", action="store_true",
                    help="draw the plan at k = 0 only (no cold solve per step)")
     p.add_argument("--quick", action="store_true",
@@ -385,16 +392,26 @@ def build_parser(prog: str = "python -m tmpc_studies animate") -> Any:
     return p
 
 
-def _controller(setup: str, horizon: int) -> Any:
-    """The controller of ``setup`` (``tmpc.setup``) at ``horizon``."""
+def _robot(wheel_diameter: float, track_width: float, omega_max: float, radius: float) -> Any:
+    """``tmpc.Robot``, with the footprint ``radius`` when it is not 0."""
+    import tmpc
+
+    if radius == 0.0:
+        return tmpc.Robot(wheel_diameter, track_width, omega_max)
+    return tmpc.Robot(wheel_diameter, track_width, omega_max, radius=radius)
+
+
+def _controller(setup: str, horizon: int, radius: float = 0.0) -> Any:
+    """The controller of ``setup`` (``tmpc.setup``) at ``horizon``, for a robot of footprint
+    ``radius``."""
     import tmpc
     from tmpc_studies import paper
 
     if setup == "paper":
-        return paper.controller(horizon)
+        return paper.controller(horizon, robot=_robot(**paper.ROBOT, radius=radius))
     s = tmpc.setup(setup)
     return tmpc.Controller(
-        tmpc.Robot(s["wheel_diameter"], s["track_width"], s["omega_max"]),
+        _robot(s["wheel_diameter"], s["track_width"], s["omega_max"], radius),
         tmpc.Workspace.polygon(np.asarray(s["vertices"], dtype=float)),
         target=np.asarray(s["target"], dtype=float), dt=s["dt"], horizon=horizon,
         eta=s["eta"], Q=np.asarray(s["Q"]), R=np.asarray(s["R"]), beta=s["beta"],
@@ -423,7 +440,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m tmpc_studies 
         loops = []
         bar = Progress("animate: loops", len(starts) * len(horizons), enabled=progress)
         for n in horizons:
-            ctrl = _controller(ns.setup, n)
+            ctrl = _controller(ns.setup, n, ns.radius)
             for i, x0 in enumerate(starts):
                 cl = tmpc.simulate(ctrl, np.asarray(x0, dtype=float), steps=steps)
                 item: dict[str, Any] = {
@@ -436,18 +453,19 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m tmpc_studies 
                     item["mismatch"] = float(np.nanmax(mm, initial=0.0))
                 loops.append(item)
                 bar.update(note=f"N = {n}, start {i + 1}")
-        ctrl = _controller(ns.setup, horizons[0])
+        ctrl = _controller(ns.setup, horizons[0], ns.radius)
         rep = animate(
             loops, ctrl.workspace, ns.out, target=ctrl.target, robot=ctrl.robot, dt=ctrl.dt,
             every=ns.every, fps=ns.fps, dpi=dpi, progress=progress,
         )
-    except (ValueError, RuntimeError) as exc:
+    except (ValueError, RuntimeError, TypeError) as exc:  # TypeError: a core without radius
         print(f"{prog}: error: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
     mism = [lp["mismatch"] for lp in loops if "mismatch" in lp]
     note = f"; plans' first inputs within {max(mism):.1e} of the applied ones" if mism else ""
+    disk = f", footprint radius {rep['footprint_radius']:g} m" if rep["footprint_radius"] else ""
     print(
         f"wrote {rep['path']}: {rep['frames']} frames, {rep['width']} x {rep['height']} px, "
-        f"{rep['bytes'] / 1e6:.2f} MB{note}"
+        f"{rep['bytes'] / 1e6:.2f} MB{disk}{note}"
     )
     return 0

@@ -159,7 +159,7 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
             "Run the Section VI experiment: every initial state of (26) for every "
             "horizon; write DIR/summary.json, DIR/fig3.png, DIR/fig4.png (and DIR/paper.gif "
             "with --animate) and print a table. About 4 s (2-core machine); --animate adds "
-            "about 35 s (a cold solve at every closed-loop state for the plans drawn)."
+            "about 20 s (a cold solve at every closed-loop state for the plans drawn)."
         ),
         formatter_class=cliutil.HelpFormatter,
     )

@@ -797,7 +797,7 @@ def run(
         Also write ``paper.gif`` (:func:`tmpc_studies.animate.animate`): the closed loops
         side by side per horizon, with the plan at every step (a cold solve of OCP (18)
         from every closed-loop state, :func:`tmpc_studies.animate.plans_along`; about
-        35 s on the 2-core machine).
+        20 s on the 2-core machine).
 
     Returns
     -------

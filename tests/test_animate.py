@@ -202,3 +202,36 @@ def test_paper_animate_writes_the_gif_of_the_six_loops(
         assert im.size == (int(2 * A.PANEL_INCHES[0] * A.DPI), int(A.PANEL_INCHES[1] * A.DPI))
     assert summary["animation"]["frames"] == 6
     assert summary["animation"]["plan_mismatch_max"] < 1e-3
+
+
+def test_footprint_radius_of_the_core_robot() -> None:
+    """With the core's footprint (``tmpc.Robot(..., radius=...)``) the disk radius is read."""
+    import tmpc
+
+    try:
+        rob = tmpc.Robot(0.1, 0.1, 5.0, radius=0.05)
+    except TypeError:
+        pytest.skip("this core has no footprint radius")
+    assert A.footprint_radius(rob) == 0.05
+    assert A.footprint_radius(tmpc.Robot(0.1, 0.1, 5.0)) == 0.0
+
+
+def test_animate_command_with_a_footprint(tmp_path: Path) -> None:
+    import tmpc
+
+    try:
+        tmpc.Robot(0.1, 0.1, 5.0, radius=0.1)
+    except TypeError:
+        pytest.skip("this core has no footprint radius")
+    base = [sys.executable, "-m", "tmpc_studies", "animate", "--quick", "--no-plans", "--quiet"]
+    runs = {}
+    for r in ("0", "0.2"):
+        out = tmp_path / f"r{r}.gif"
+        p = subprocess.run([*base, "--radius", r, "--out", str(out)], capture_output=True, text=True, timeout=600)
+        assert p.returncode == 0, p.stderr
+        runs[r] = (p.stdout, frames_of(out))
+    assert "footprint radius 0.2 m" in runs["0.2"][0] and "footprint" not in runs["0"][0]
+    ink = {r: float(np.mean(f[0].min(axis=2) < 250)) for r, (_, f) in runs.items()}
+    assert ink["0.2"] > ink["0"] + 0.005  # three disks of 0.2 m drawn
+    bad = subprocess.run([*base, "--radius", "-1", "--out", str(tmp_path / "x.gif")], capture_output=True, text=True, timeout=600)
+    assert bad.returncode == 1 and "radius" in bad.stderr

@@ -88,7 +88,9 @@ ctrl = mk()
 ctrl.step([0.0, 0.0, 0.0])  # warm caches before the timed part
 print("ready", flush=True)
 try:
-    tmpc.simulate(ctrl, [1.5, -1.5, 0.0], steps=100_000)  # about 30 s
+    # long enough to outlast the 1 s wait (about 16 us per step parked at x*: about 30 s;
+    # 100_000 steps took 1.6 s and could finish before the signal)
+    tmpc.simulate(ctrl, [1.5, -1.5, 0.0], steps=2_000_000)
 except KeyboardInterrupt as e:
     cl, k = e.closed_loop, e.step
     ok = (k > 0 and cl.x.shape == (k + 1, 3) and cl.u.shape == (k, 2)
@@ -140,7 +142,7 @@ started = threading.Event()
 
 def work():
     started.set()
-    tmpc.simulate(busy, [1.5, -1.5, 0.0], steps=100_000)  # holds busy's lock for long
+    tmpc.simulate(busy, [1.5, -1.5, 0.0], steps=2_000_000)  # holds busy's lock for long
 
 
 threading.Thread(target=work, daemon=True).start()
@@ -199,7 +201,7 @@ def handler(signum, frame):
 signal.signal(signal.SIGALRM, handler)
 signal.setitimer(signal.ITIMER_REAL, 0.5)
 try:
-    tmpc.simulate(ctrl, [1.5, -1.5, 0.0], steps=100_000)
+    tmpc.simulate(ctrl, [1.5, -1.5, 0.0], steps=2_000_000)
 except tmpc.SolverError as e:
     ok = "already in use by this thread" in str(e) and e.step > 0 and bool(seen)
     print("raised", ok, flush=True)

@@ -1086,8 +1086,10 @@ impl Controller {
     ) -> StepReport {
         // the result: the SQP's inputs, in real-time mode with the terminal correction
         self.result_u.copy_from_slice(self.solver.inputs());
+        // (only after a QP step: IterationLimit at the one-iteration cap; after an infeasible QP,
+        // a failed line search or the deadline the iterate is the warm start itself)
         let corrected = self.settings.real_time
-            && rep.status != SqpStatus::Converged
+            && rep.status == SqpStatus::IterationLimit
             && self.ocp.correct_terminal(
                 xs,
                 &mut self.result_u,
@@ -1111,7 +1113,18 @@ impl Controller {
             } else {
                 self.solver.states()
             };
-            for ((c, s), x) in self.corr_x.iter_mut().zip(states).zip(&self.base_x) {
+            // the states relative to the base inputs rolled out from xs: a non-nominal base's
+            // states start from the predicted state, and the plan the next step shifts already
+            // carries the disturbance's effect, which the correction must not add again
+            if !nominal {
+                let model = *self.ocp.model();
+                self.guess_x[0] = *xs;
+                for k in 0..self.base_u.len() {
+                    self.guess_x[k + 1] = model.f(&self.guess_x[k], &self.base_u[k]);
+                }
+            }
+            let reference = if nominal { &self.base_x } else { &self.guess_x };
+            for ((c, s), x) in self.corr_x.iter_mut().zip(states).zip(reference) {
                 *c = s - x;
             }
         }

@@ -141,3 +141,45 @@ fn reanchored_noisy_steps_need_no_more_iterations_than_nominal_ones_away_from_x_
         );
     }
 }
+
+#[test]
+fn nearly_consistent_linearization_is_not_declared_infeasible() {
+    // real-time mode at N = 5 from 5e-8 beside x*: the linearized equality rows are
+    // inconsistent by about 2e-10, below the SQP's feasibility tolerance (1e-9), and the
+    // interior-point QPs solve them; the active-set QP's certificate bounds the residual by
+    // less than that and must not end the step as infeasible (it did at 31 of 39 steps)
+    use tmpc::{SqpStatus, StepPath};
+    let run = |active_set_qp: bool| {
+        let settings = ControllerSettings {
+            real_time: true,
+            sqp: SqpSettings {
+                active_set_qp,
+                ..SqpSettings::default()
+            },
+            ..ControllerSettings::default()
+        };
+        let mut ctrl = Controller::new(OcpSpec::paper(5), settings).unwrap();
+        let mut x = State::new(1.5, 1.5 + 5e-8, 0.0);
+        let (mut infeasible, mut applied) = (0, 0);
+        for k in 0..40 {
+            let r = ctrl.step_report(&x).unwrap();
+            if k > 0 {
+                infeasible += usize::from(r.sqp.status == SqpStatus::InfeasibleSubproblem);
+                applied += usize::from(r.path == StepPath::Sqp);
+            }
+            x = ctrl.ocp().model().f(&x, &r.input);
+        }
+        (infeasible, applied)
+    };
+    let (with, without) = (run(true), run(false));
+    assert_eq!(
+        with.0, without.0,
+        "infeasible steps: {with:?} vs {without:?}"
+    );
+    assert!(
+        with.1 + 3 >= without.1,
+        "SQP results applied: {} with the active-set QP, {} without",
+        with.1,
+        without.1
+    );
+}

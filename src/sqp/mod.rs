@@ -58,6 +58,7 @@ use self::qp::{
 use crate::cost::CostEval;
 use crate::model::{Input, State};
 use crate::ocp::Ocp;
+use clarabel::solver::SolverStatus;
 use nalgebra::{Matrix2x5, Matrix3x5, Matrix5, Vector5};
 use std::time::{Duration, Instant};
 
@@ -891,14 +892,17 @@ impl SqpSolver {
         self.screened.fill_from(&self.qp);
         let (outcome, iterations) = solve_qp(&mut self.screened.qp);
         report.qp_iterations += iterations;
-        match outcome {
-            QpOutcome::Solved => {}
-            QpOutcome::Infeasible => return Shortcut::Infeasible,
-            QpOutcome::Failed => return Shortcut::Missed,
-        }
         let Some(solver) = self.screened.qp.solver.as_ref() else {
             return Shortcut::Missed;
         };
+        match outcome {
+            QpOutcome::Solved => {}
+            // only a certificate to full tolerance proves the full QP infeasible
+            QpOutcome::Infeasible if solver.solution.status == SolverStatus::PrimalInfeasible => {
+                return Shortcut::Infeasible
+            }
+            _ => return Shortcut::Missed,
+        }
         let x = &solver.solution.x;
         let pat = &self.qp.a_pat;
         let holds = (self.lay.n_eq..self.lay.rows())
@@ -946,8 +950,14 @@ impl SqpSolver {
         }
         for update in 0..=ACTIVE_SET_UPDATES {
             match outcome {
-                QpOutcome::Solved => {}
-                QpOutcome::Infeasible if update == 0 => return Shortcut::Infeasible,
+                QpOutcome::Solved if self.active_status(SolverStatus::Solved) => {}
+                QpOutcome::Infeasible if update == 0 => {
+                    return if self.equalities_proved_infeasible() {
+                        Shortcut::Infeasible
+                    } else {
+                        Shortcut::Missed
+                    };
+                }
                 _ => return Shortcut::Missed,
             }
             match self.check_active_set() {
@@ -959,6 +969,38 @@ impl SqpSolver {
             }
         }
         Shortcut::Missed
+    }
+
+    /// Whether Clarabel's status of the last active-set solve is exactly `status` (a shortcut
+    /// takes no `AlmostSolved` or `AlmostPrimalInfeasible`: their reduced tolerances prove
+    /// neither a KKT point nor infeasibility).
+    fn active_status(&self, status: SolverStatus) -> bool {
+        self.active_qp
+            .qp
+            .solver
+            .as_ref()
+            .is_some_and(|s| s.solution.status == status)
+    }
+
+    /// Whether the last active-set solve, with the equality rows alone, proves them infeasible
+    /// beyond what the SQP tolerates: Clarabel's certificate `y` (`A' y = 0`, `b' y < 0`) bounds
+    /// every residual from below, `||A d - b||_inf >= |b' y| / ||y||_1`, and the bound must
+    /// exceed [`SqpSettings::feasibility_tolerance`]. Below it, the interior-point QP may still
+    /// solve the rows to that tolerance (at rest near x* they were inconsistent by 2e-10, which
+    /// the full QP solved; at 1e-8 it ran to its iteration cap twice).
+    fn equalities_proved_infeasible(&self) -> bool {
+        if !self.active_status(SolverStatus::PrimalInfeasible)
+            || self.active_qp.active.iter().any(|&a| a)
+        {
+            return false;
+        }
+        let Some(solver) = self.active_qp.qp.solver.as_ref() else {
+            return false;
+        };
+        let y = &solver.solution.z;
+        let by: f64 = self.active_qp.qp.b.iter().zip(y).map(|(b, y)| b * y).sum();
+        let y1: f64 = y.iter().map(|v| v.abs()).sum();
+        y1 > 0.0 && (by.abs() / y1) > self.settings.feasibility_tolerance
     }
 
     /// Fill and solve the active-set QP with the current active set.

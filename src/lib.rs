@@ -30,6 +30,8 @@ mod cost;
 mod error;
 mod maneuver;
 mod model;
+#[cfg(feature = "navigation")]
+mod navigation;
 mod ocp;
 mod sets;
 mod simulation;
@@ -49,6 +51,11 @@ pub use cost::{CostEval, StageCost, StageKind};
 pub use error::{Error, Result};
 pub use maneuver::{guess_24, maneuvers, Direction, Maneuver, Split, TERMINAL_TOL};
 pub use model::{xi, Discretization, Input, Robot, State, MAX_ROBOT_RATE, MIN_ROBOT_RATE};
+#[cfg(feature = "navigation")]
+pub use navigation::{
+    simulate_navigator, Cell, CellKind, Cover, Map, NavigationLoop, Navigator, NavigatorReport,
+    NavigatorSettings, NavigatorSpec, Overlap, Route, MAX_OBSTACLES, VERTEX_TOL,
+};
 pub use ocp::{Ocp, OcpSpec, SequenceEval, MAX_HORIZON, MAX_STAGE_COST, MAX_TARGET_HEADING};
 pub use sets::{
     aux_point, HeadingSet, InputSet, TurnRateSet, Workspace, MAX_COORDINATE, MAX_SIDES, SET_TOL,

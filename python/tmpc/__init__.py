@@ -70,6 +70,10 @@ from __future__ import annotations
 from tmpc._core import (
     ClosedLoop,
     Controller,
+    Map,
+    NavigationLoop,
+    Navigator,
+    NavigatorStepInfo,
     Robot,
     Solution,
     SolverError,
@@ -90,6 +94,10 @@ from tmpc._core import (
 __all__ = [
     "ClosedLoop",
     "Controller",
+    "Map",
+    "NavigationLoop",
+    "Navigator",
+    "NavigatorStepInfo",
     "Robot",
     "Solution",
     "SolverError",

@@ -9,7 +9,7 @@ use crate::model::{xi, Input, Robot, State};
 use crate::ocp::{Ocp, OcpSpec};
 use crate::sets::aux_point;
 use crate::simulation::{ClosedLoop, DENSE_SAMPLES_PER_STEP, MAX_SIMULATION_STEPS};
-use nalgebra::{Matrix2, Matrix3, Vector2};
+use nalgebra::{Matrix2, Matrix3};
 use std::time::{Duration, Instant};
 
 /// Everything that defines a navigation task except the map: the robot, its footprint radius,
@@ -352,9 +352,8 @@ fn phase_spec(spec: &NavigatorSpec, cover: &Cover, c: usize, target: State) -> O
 pub struct NavigationLoop {
     /// The closed loop (states, inputs, values and stage costs of the active phase's OCP, the
     /// dense check of the active phase's X∩E, U and D, paths, step times including switches).
-    /// `decrease_margins` compare values of one phase only at steps without a switch; at a
-    /// switch step the value of the new phase is not comparable and the margin is `NaN`-free
-    /// but meaningless (see `switch_steps`).
+    /// `decrease_margins[k]` is (25) within one phase; at `k + 1` in `switch_steps` it compares
+    /// the values of two different OCPs and is meaningless.
     pub closed_loop: ClosedLoop,
     /// The phase of each step (`K` entries: the phase that produced `u_k`).
     pub phases: Vec<usize>,
@@ -369,7 +368,8 @@ pub struct NavigationLoop {
 }
 
 /// Simulate `steps` steps of the navigator from `x0` with the exact model (the navigator is
-/// reset first). `steps` applied inputs, with the dense check of every arc against the active
+/// reset first): `steps` applied inputs (and one more step at `x_K` for its value, as
+/// [`crate::simulate`] does; a switch there is recorded), with the dense check of every arc against the active
 /// phase's X∩E ([`DENSE_SAMPLES_PER_STEP`] points per step).
 ///
 /// # Errors
@@ -400,7 +400,7 @@ pub fn simulate_navigator(nav: &mut Navigator, x0: &State, steps: usize) -> Resu
     let mut switch_times = Vec::new();
     let mut plan_time = Duration::ZERO;
     let mut x = *x0;
-    for k in 0..steps {
+    for k in 0..=steps {
         let rep = nav.step_report(&x).map_err(|e| rename_x(e, k))?;
         if k == 0 {
             plan_time = rep.plan_time;
@@ -408,6 +408,11 @@ pub fn simulate_navigator(nav: &mut Navigator, x0: &State, steps: usize) -> Resu
         if rep.switched {
             switch_steps.push(k);
             switch_times.push(rep.switch_time);
+        }
+        if k == steps {
+            // the value at x_K (as simulate records it)
+            cl.values.push(rep.step.value);
+            break;
         }
         let ocp = nav.ocp().expect("planned");
         let u = rep.step.input;
@@ -432,7 +437,7 @@ pub fn simulate_navigator(nav: &mut Navigator, x0: &State, steps: usize) -> Resu
         x = ocp.model().f(&x, &u);
         cl.states.push(x);
     }
-    for k in 0..cl.values.len().saturating_sub(1) {
+    for k in 0..cl.inputs.len() {
         cl.decrease_margins
             .push(cl.values[k] - cl.stage_costs[k] - cl.values[k + 1]);
     }
@@ -466,10 +471,4 @@ fn rename_x(e: Error, k: usize) -> Error {
         },
         other => other,
     }
-}
-
-/// Positions of `x`.
-#[allow(dead_code)]
-fn xy(x: &State) -> Vector2<f64> {
-    x.xy()
 }

@@ -16,12 +16,28 @@ use super::*;
 #[pyo3(signature = (ctrl, x0, steps = BigInt(Ok(60))), text_signature = "(ctrl, x0, steps=60)")]
 pub(super) fn simulate(
     py: Python<'_>,
-    ctrl: &Bound<'_, PyController>,
+    ctrl: &Bound<'_, PyAny>,
     x0: &Bound<'_, PyAny>,
     steps: BigInt,
-) -> PyResult<PyClosedLoop> {
+) -> PyResult<Py<PyAny>> {
     let x0 = state_arg(x0, "x0")?;
     let steps = steps.get("steps", 0, crate::MAX_SIMULATION_STEPS as i64)? as usize;
+    // a Navigator runs its phases (tmpc::simulate_navigator)
+    #[cfg(feature = "navigation")]
+    if let Ok(nav) = ctrl.cast::<PyNavigator>() {
+        return Ok(nav
+            .get()
+            .simulate(py, &x0, steps)?
+            .into_pyobject(py)?
+            .into_any()
+            .unbind());
+    }
+    let ctrl = ctrl.cast::<PyController>().map_err(|_| {
+        PyTypeError::new_err(format!(
+            "argument 'ctrl': expected a Controller or a Navigator, got {}",
+            type_name(ctrl)
+        ))
+    })?;
     let c = ctrl.get();
     // the exception a signal handler raised (KeyboardInterrupt for Ctrl-C)
     let mut signalled: Option<PyErr> = None;
@@ -51,7 +67,10 @@ pub(super) fn simulate(
         Ok(r.map_err(|p| panic_message(p.as_ref())))
     })?;
     match out {
-        Ok(Ok(cl)) => Ok(PyClosedLoop::new(py, &cl)),
+        Ok(Ok(cl)) => Ok(PyClosedLoop::new(py, &cl)
+            .into_pyobject(py)?
+            .into_any()
+            .unbind()),
         Ok(Err(e)) => {
             let err = match (e.error, signalled) {
                 (Error::Interrupted, Some(sig)) => sig,

@@ -47,6 +47,8 @@ mod convert;
 mod errors;
 mod functions;
 mod geometry;
+#[cfg(feature = "navigation")]
+mod navigation;
 mod results;
 
 use controller::*;
@@ -54,6 +56,8 @@ use convert::*;
 use errors::*;
 use functions::*;
 use geometry::*;
+#[cfg(feature = "navigation")]
+use navigation::*;
 use results::*;
 
 /// The compiled core of tmpc; use the :mod:`tmpc` package.
@@ -69,6 +73,13 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PySolution>()?;
     m.add_class::<PyStepInfo>()?;
     m.add_class::<PyClosedLoop>()?;
+    #[cfg(feature = "navigation")]
+    {
+        m.add_class::<PyMap>()?;
+        m.add_class::<PyNavigator>()?;
+        m.add_class::<PyNavigatorStepInfo>()?;
+        m.add_class::<PyNavigationLoop>()?;
+    }
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(xi, m)?)?;
     m.add_function(wrap_pyfunction!(discretize, m)?)?;

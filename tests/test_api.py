@@ -87,6 +87,7 @@ def test_all_names_resolve_and_the_library_is_lean() -> None:
         "Robot", "Workspace", "Controller", "Solution", "StepInfo", "ClosedLoop",
         "simulate", "xi", "discretize", "aux_point", "stage_cost", "maneuvers",
         "constants", "setup", "TmpcError", "SolverError",
+        "Map", "Navigator", "NavigatorStepInfo", "NavigationLoop",
     }  # fmt: skip
     assert expected == set(tmpc.__all__) - {"__version__"}
     for name in tmpc.__all__:

@@ -14,7 +14,7 @@ and :class:`Workspace` are new on every access. Every class pickles (all protoco
 ``copy.copy``/``copy.deepcopy``.
 """
 
-from typing import Literal, TypedDict, final
+from typing import Literal, TypedDict, final, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -26,6 +26,10 @@ _Hessian: TypeAlias = Literal["exact_augmented", "exact_projected", "gauss_newto
 __all__ = [
     "ClosedLoop",
     "Controller",
+    "Map",
+    "NavigationLoop",
+    "Navigator",
+    "NavigatorStepInfo",
     "Robot",
     "Solution",
     "SolverError",
@@ -320,8 +324,12 @@ class Controller:
         self, x0: npt.ArrayLike, u_seq: npt.ArrayLike
     ) -> tuple[float, float]: ...
 
+@overload
 def simulate(ctrl: Controller, x0: npt.ArrayLike, steps: int = 60) -> ClosedLoop:
     """Closed loop (20) from ``x0`` (resets the warm start first); releases the GIL.
+
+    A :class:`Navigator` returns a :class:`NavigationLoop` (its phases and switches; a failed
+    step raises without ``closed_loop``; no Ctrl-C check inside the loop).
 
     ``steps`` lies in ``0 ..= 10_000_000``. When a step fails, the exception (:class:`TmpcError`,
     :class:`SolverError`, or ``KeyboardInterrupt`` on Ctrl-C, checked about every 20 ms from the
@@ -329,6 +337,8 @@ def simulate(ctrl: Controller, x0: npt.ArrayLike, steps: int = 60) -> ClosedLoop
     step that failed, 0 when ``x0`` is rejected).
     """
 
+@overload
+def simulate(ctrl: Navigator, x0: npt.ArrayLike, steps: int = 60) -> NavigationLoop: ...
 def xi(t: float, x: npt.ArrayLike, u: npt.ArrayLike) -> _Array:
     """(6)/(7): the state after time ``t`` under the constant input ``u``, shape (3,)."""
 
@@ -373,3 +383,132 @@ def constants(
 def setup(name: str) -> _Setup:
     """The parameters of a named setup (``"paper"``: Section VI; ``"pentagon"``: the studies'
     second setup), defined once in the Rust core: the keyword arguments of Robot and Controller."""
+
+# --- navigation among static obstacles ------------------------------------------------------
+
+class _Cell(TypedDict):
+    polygon: _Array
+    shrunk: _Array
+    kind: Literal["piece", "bridge"]
+
+class _Overlap(TypedDict):
+    cells: tuple[int, int]
+    waypoint: _Array
+    depth: float
+
+class _Route(TypedDict):
+    cells: list[int]
+    targets: _Array
+    length: float
+
+@final
+class Map:
+    """A room (simple polygon, shape (n, 2), either orientation) with convex obstacles strictly
+    inside it, pairwise disjoint; the free space is the room minus the obstacles. Immutable;
+    pickles."""
+
+    def __new__(
+        cls, room: npt.ArrayLike, obstacles: list[npt.ArrayLike] | tuple[npt.ArrayLike, ...] | None = None
+    ) -> Map: ...
+    @property
+    def room(self) -> _Array:
+        """Room vertices, counter-clockwise, shape (n, 2)."""
+    @property
+    def obstacles(self) -> list[_Array]:
+        """Obstacle vertices, counter-clockwise, each shape (m, 2)."""
+    def is_free(self, p: npt.ArrayLike) -> bool:
+        """Whether ``p`` lies in the (closed) free space."""
+    def clearance(self, p: npt.ArrayLike) -> float:
+        """Distance of ``p`` to the nearest wall or obstacle (0 outside the free space)."""
+
+@final
+class NavigatorStepInfo:
+    """What the last :meth:`Navigator.step` did (immutable; does not pickle)."""
+
+    @property
+    def step(self) -> StepInfo:
+        """The phase controller's report (its ``solve_time`` includes a switch's cold solve)."""
+    @property
+    def u(self) -> _Array: ...
+    @property
+    def phase(self) -> int: ...
+    @property
+    def phases(self) -> int: ...
+    @property
+    def switched(self) -> bool: ...
+    @property
+    def switch_time(self) -> float:
+        """Wall time of the switch's cold step [s] (0 without a switch)."""
+    @property
+    def plan_time(self) -> float: ...
+    @property
+    def total_time(self) -> float: ...
+
+@final
+class NavigationLoop:
+    """Result of :func:`simulate` of a :class:`Navigator` (immutable; does not pickle)."""
+
+    @property
+    def closed_loop(self) -> ClosedLoop: ...
+    @property
+    def x(self) -> _Array: ...
+    @property
+    def u(self) -> _Array: ...
+    @property
+    def phase(self) -> list[int]: ...
+    @property
+    def switch_steps(self) -> list[int]: ...
+    @property
+    def switch_time(self) -> _Array: ...
+    @property
+    def plan_time(self) -> float: ...
+    @property
+    def route_cells(self) -> list[int]: ...
+    @property
+    def goals(self) -> _Array: ...
+    @property
+    def route_length(self) -> float: ...
+
+@final
+class Navigator:
+    """One tailored controller per phase of a route through overlapping convex cells of the
+    free space shrunk by the footprint ``radius``; the route is planned at the first
+    :meth:`step` (does not pickle)."""
+
+    def __new__(
+        cls,
+        robot: Robot,
+        map: Map,
+        target: npt.ArrayLike,
+        dt: float,
+        horizon: int,
+        eta: float,
+        Q: npt.ArrayLike,
+        R: npt.ArrayLike,
+        beta: float,
+        *,
+        radius: float = 0.0,
+        min_overlap: float = 0.01,
+        max_iterations: int = 100,
+        real_time: bool = False,
+    ) -> Navigator: ...
+    @property
+    def map(self) -> Map: ...
+    @property
+    def radius(self) -> float: ...
+    @property
+    def target(self) -> _Array: ...
+    @property
+    def dt(self) -> float: ...
+    @property
+    def cells(self) -> list[_Cell]: ...
+    @property
+    def overlaps(self) -> list[_Overlap]: ...
+    @property
+    def route(self) -> _Route | None: ...
+    def step(self, x: npt.ArrayLike) -> _Array:
+        """The input ``u`` of the current phase's controller at ``x``, shape (2,)."""
+    @property
+    def last_step(self) -> NavigatorStepInfo | None: ...
+    def reset(self) -> None:
+        """Forget the route and the warm starts."""

@@ -124,6 +124,18 @@ pub struct Navigator {
     last_report: Option<NavigatorReport>,
 }
 
+impl std::fmt::Debug for Navigator {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Navigator")
+            .field("spec", &self.spec)
+            .field("cells", &self.cover.cells().len())
+            .field("overlaps", &self.cover.overlaps().len())
+            .field("route", &self.route)
+            .field("phase", &self.phase)
+            .finish_non_exhaustive()
+    }
+}
+
 impl Navigator {
     /// Build a navigator: the cover of `map` for `spec.radius`, and a check of every parameter
     /// by a controller for the target's cell.

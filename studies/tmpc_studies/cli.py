@@ -64,6 +64,9 @@ DELEGATED: dict[tuple[str, ...], Delegated] = {
     ("campaign",): Delegated(
         "tmpc_studies.campaign", "run an experiment campaign (tmpc_studies.campaign)"
     ),
+    ("rooms",): Delegated(
+        "tmpc_studies.rooms", "parking among static obstacles in three maps (tmpc_studies.rooms)"
+    ),
 }
 
 

@@ -9,6 +9,7 @@ use tmpc::{
     Discretization, Error, HeadingSet, Input, Ocp, OcpSpec, Robot, SqpSettings, SqpSolver,
     StageCost, StageKind, State, TurnRateSet, Workspace, MAX_HORIZON,
 };
+use tmpc::{simulate_navigator, Map, Navigator, NavigatorSettings, NavigatorSpec};
 
 fn invalid<T: std::fmt::Debug>(r: Result<T, Error>, want: &str) {
     match r {
@@ -555,6 +556,89 @@ fn rs_no_result() {
 
 type Case = (&'static str, fn());
 
+fn rs_map() {
+    let sq = v(&[(0., 0.), (4., 0.), (4., 4.), (0., 4.)]);
+    for room in [
+        v(&[(0., 0.), (4., 4.), (4., 0.), (0., 4.)]),
+        v(&[(0., 0.), (2., 2.), (4., 0.), (4., 4.), (2., 2.), (0., 4.)]),
+        v(&[(0., 0.), (1., 0.)]),
+        v(&[(0., 0.), (2., 0.), (4., 0.), (4., 4.)]),
+        v(&[(0., 0.), (f64::NAN, 0.), (4., 4.)]),
+        v(&[(0., 0.), (1e7, 0.), (4., 4.)]),
+        (0..300)
+            .map(|i| Vector2::new((i as f64).cos(), (i as f64).sin()))
+            .collect(),
+    ] {
+        invalid(Map::new(&room, &[]), "room");
+    }
+    let square = v(&[(1., 1.), (2., 1.), (2., 2.), (1., 2.)]);
+    for obstacles in [
+        vec![v(&[(5., 1.), (6., 1.), (6., 2.)])],
+        vec![v(&[(-1., -1.), (5., -1.), (5., 5.), (-1., 5.)])],
+        vec![v(&[(3., 1.), (5., 1.), (5., 2.)])],
+        vec![v(&[(3., 1.), (4., 1.), (3.5, 2.)])],
+        vec![square.clone(), v(&[(1.5, 1.5), (2.5, 1.5), (2.5, 2.5)])],
+        vec![square.clone(), v(&[(2., 1.), (3., 1.), (3., 2.)])],
+        vec![v(&[(1., 1.), (3., 1.), (2., 1.5), (2., 3.)])],
+        vec![v(&[(1., 1.), (2., 1.), (3., 1.)])],
+        vec![v(&[(1., 1.), (1.01, 1.), (1., 1.01)]); 65],
+    ] {
+        invalid(Map::new(&sq, &obstacles), "obstacles");
+    }
+}
+
+fn rs_navigator() {
+    let sq = v(&[(0., 0.), (4., 0.), (4., 4.), (0., 4.)]);
+    let map = Map::new(&sq, &[v(&[(1., 1.), (2., 1.), (2., 2.), (1., 2.)])]).unwrap();
+    let spec = |target: State, radius: f64| NavigatorSpec {
+        robot: Robot::new(0.1, 0.1, 5.0).unwrap(),
+        radius,
+        target,
+        dt: 0.5,
+        horizon: 1,
+        eta: 0.75,
+        q: Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, 0.2)),
+        r: Matrix2::from_diagonal(&Vector2::new(1.5, 0.5)),
+        beta: 10.0,
+    };
+    let d = NavigatorSettings::default;
+    let t = State::new(3.0, 3.0, 0.0);
+    for bad in [State::new(1.5, 1.5, 0.0), State::new(3.95, 3.0, 0.0)] {
+        outside(Navigator::new(spec(bad, 0.1), map.clone(), d()), "target");
+    }
+    invalid(Navigator::new(spec(t, -0.1), map.clone(), d()), "radius");
+    invalid(Navigator::new(spec(t, 3.0), map.clone(), d()), "radius");
+    let mut s = d();
+    s.controller.normalize_heading = false;
+    invalid(Navigator::new(spec(t, 0.1), map.clone(), s), "settings");
+    let mut nav = Navigator::new(spec(t, 0.1), map.clone(), d()).unwrap();
+    outside(nav.step(&State::new(1.5, 1.5, 0.0)), "x");
+    outside(
+        simulate_navigator(&mut nav, &State::new(0.05, 0.05, 0.0), 3),
+        "x0",
+    );
+    let dumbbell = Map::new(
+        &v(&[
+            (0., 0.),
+            (2., 0.),
+            (2., 0.9),
+            (3., 0.9),
+            (3., 0.),
+            (5., 0.),
+            (5., 2.),
+            (3., 2.),
+            (3., 1.05),
+            (2., 1.05),
+            (2., 2.),
+            (0., 2.),
+        ]),
+        &[],
+    )
+    .unwrap();
+    let mut nav = Navigator::new(spec(State::new(4.0, 1.0, 0.0), 0.1), dumbbell, d()).unwrap();
+    outside(nav.step(&State::new(1.0, 1.0, 0.0)), "x");
+}
+
 const CASES: &[Case] = &[
     ("rs-robot", rs_robot),
     ("rs-robot-rates", rs_robot_rates),
@@ -580,6 +664,8 @@ const CASES: &[Case] = &[
     ("rs-controller-state", rs_controller_state),
     ("rs-controller-heading", rs_controller_heading),
     ("rs-no-result", rs_no_result),
+    ("rs-map", rs_map),
+    ("rs-navigator", rs_navigator),
 ];
 
 #[test]

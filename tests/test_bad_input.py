@@ -85,6 +85,7 @@ def test_the_table_is_complete() -> None:
         "tmpc.Controller(", ".solve(", ".step(", ".stage_cost(", ".evaluate(",
         "tmpc.simulate(", "tmpc.xi(", "tmpc.discretize(", "tmpc.aux_point(",
         "tmpc.stage_cost(", "tmpc.maneuvers(", "tmpc.constants(",
+        "tmpc.Map(", "tmpc.Navigator(", ".clearance(",
     ]:  # fmt: skip
         assert name in calls, name
 

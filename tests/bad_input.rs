@@ -9,6 +9,7 @@ use tmpc::{
     Discretization, Error, HeadingSet, Input, Ocp, OcpSpec, Robot, SqpSettings, SqpSolver,
     StageCost, StageKind, State, TurnRateSet, Workspace, MAX_HORIZON,
 };
+#[cfg(feature = "navigation")]
 use tmpc::{simulate_navigator, Map, Navigator, NavigatorSettings, NavigatorSpec};
 
 fn invalid<T: std::fmt::Debug>(r: Result<T, Error>, want: &str) {
@@ -556,6 +557,7 @@ fn rs_no_result() {
 
 type Case = (&'static str, fn());
 
+#[cfg(feature = "navigation")]
 fn rs_map() {
     let sq = v(&[(0., 0.), (4., 0.), (4., 4.), (0., 4.)]);
     for room in [
@@ -587,6 +589,7 @@ fn rs_map() {
     }
 }
 
+#[cfg(feature = "navigation")]
 fn rs_navigator() {
     let sq = v(&[(0., 0.), (4., 0.), (4., 4.), (0., 4.)]);
     let map = Map::new(&sq, &[v(&[(1., 1.), (2., 1.), (2., 2.), (1., 2.)])]).unwrap();
@@ -664,7 +667,9 @@ const CASES: &[Case] = &[
     ("rs-controller-state", rs_controller_state),
     ("rs-controller-heading", rs_controller_heading),
     ("rs-no-result", rs_no_result),
+    #[cfg(feature = "navigation")]
     ("rs-map", rs_map),
+    #[cfg(feature = "navigation")]
     ("rs-navigator", rs_navigator),
 ];
 
@@ -688,6 +693,10 @@ fn the_document_lists_exactly_these_rows() {
         .collect();
     let mut doc_ids: Vec<String> = ids.iter().map(|s| format!("rs-{s}")).collect();
     let mut ours: Vec<String> = CASES.iter().map(|(id, _)| id.to_string()).collect();
+    // the rows of the cargo feature `navigation` (on by default)
+    if cfg!(not(feature = "navigation")) {
+        doc_ids.retain(|id| id != "rs-map" && id != "rs-navigator");
+    }
     doc_ids.sort();
     ours.sort();
     assert_eq!(doc_ids, ours);

@@ -1,6 +1,7 @@
 //! The navigator (parking among static obstacles): map validation, the cover (convex cells in
 //! the free space that cover it, overlaps along the route), and closed loops on three maps with
 //! a dense footprint check independent of the controller's set tests (geo distances).
+#![cfg(feature = "navigation")]
 
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 use rand::{Rng, SeedableRng};
@@ -265,7 +266,7 @@ fn routes_chain_overlapping_cells() {
             assert_eq!(r.cells.len(), r.goals.len());
             assert!((r.goals.last().unwrap() - target.xy()).norm() == 0.0);
             let mut from = p;
-            let mut length = 0.0;
+            let mut length: f64 = 0.0;
             for (i, (&c, g)) in r.cells.iter().zip(&r.goals).enumerate() {
                 let s = &cover.cells()[c].shrunk;
                 // the leg from the previous goal to this one lies in the phase's convex cell
@@ -366,11 +367,14 @@ fn bad_starts_and_targets_are_named() {
     }
 }
 
+/// A bad map: room, obstacles, the argument its error names.
+type MapCase = (Vec<V2>, Vec<Vec<V2>>, &'static str);
+
 #[test]
 fn map_validation_names_the_argument() {
     let sq = v(&[(0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (0.0, 4.0)]);
     let ob = |p: &[(f64, f64)]| vec![v(p)];
-    let cases: Vec<(Vec<V2>, Vec<Vec<V2>>, &str)> = vec![
+    let cases: Vec<MapCase> = vec![
         // bow tie
         (
             v(&[(0.0, 0.0), (4.0, 4.0), (4.0, 0.0), (0.0, 4.0)]),

@@ -189,7 +189,7 @@ fn cells_are_convex_free_and_cover_the_free_space() {
             "{name}: shrunk cells cover {:.1} % of the footprint-free space",
             100.0 * frac
         );
-        assert!(frac > 0.9, "{name}: shrunk cells cover only {frac}");
+        assert!(frac > 0.99, "{name}: shrunk cells cover only {frac}");
         // overlaps: the waypoint lies at depth `depth` in both shrunk cells
         for o in cover.overlaps() {
             assert!(o.depth >= NavigatorSettings::default().min_overlap);
@@ -288,6 +288,17 @@ fn routes_chain_overlapping_cells() {
             assert!((length - r.length).abs() <= 1e-9 * (1.0 + length), "{name}");
             // no shorter than the straight line
             assert!(r.length >= (target.xy() - p).norm() - 1e-12);
+        }
+        // the graph is connected: the target can be reached from every cell (from the
+        // centroid of its shrunk cell's vertices)
+        for (k, c) in cover.cells().iter().enumerate() {
+            let vs = c.shrunk.vertices();
+            let centroid = vs.iter().sum::<V2>() / vs.len() as f64;
+            assert!(
+                cover.route("x", &centroid, &target.xy()).is_ok(),
+                "{name}: cell {k} ({:?}) is cut off from the target",
+                c.kind
+            );
         }
     }
 }

@@ -46,7 +46,7 @@ def test_closed_loops_park_without_collision(name: str) -> None:
     obstacles = [np.asarray(o) for o in nav.map.obstacles]
     target = np.asarray(nav.target)
     starts, coverage = rooms.sample_starts(nav, 4, np.random.default_rng(1))
-    assert coverage > 0.85
+    assert coverage > 0.98
     for x0 in starts:
         nl = tmpc.simulate(nav, x0, 300)
         assert isinstance(nl, tmpc.NavigationLoop)

@@ -389,7 +389,7 @@ def setup(name: str) -> _Setup:
 class _Cell(TypedDict):
     polygon: _Array
     shrunk: _Array
-    kind: Literal["piece", "bridge"]
+    kind: Literal["piece", "bridge", "chain", "seeded"]
 
 class _Overlap(TypedDict):
     cells: tuple[int, int]

@@ -11,22 +11,37 @@
 //!    the intersection of the half-planes of `P` and of `Q` except those on `L`. It is convex,
 //!    contains the relative interior of `e` in its interior, and lies in `P ∪ Q` (a point of it
 //!    on `P`'s side of `L` satisfies every half-plane of `P`, so it is in `P`; likewise for
-//!    `Q`), hence in the free space. Pieces and bridges are the *cells*.
-//! 4. *Footprint*: a disk of radius `r` lies in a convex cell `{p : a_i.p <= b_i}` (unit
+//!    `Q`), hence in the free space. Likewise for a *chain* of three pieces `P`, `Q`, `R`
+//!    (`Q` adjacent to both): the half-planes of all three except those on the two shared
+//!    lines. A point of it not in `P` is on `Q`'s side of `P|Q`; not in `R`, on `Q`'s side of
+//!    `Q|R`; then it satisfies every half-plane of `Q`. Chains carry the overlap through small
+//!    pieces, whose bridges alone may not overlap once shrunk.
+//! 4. *Seeded cells* reach around the corners, where the pieces' own sides (the extended
+//!    edges of the obstacles) cut the free space needlessly: for a seed point, the
+//!    intersection of the half-planes that separate it from every wall segment and every
+//!    obstacle at their nearest points (the first step of IRIS-type region inflation). It is
+//!    convex and in the free space (see `seeded_halfspaces`). Seeds: the Chebyshev centres of
+//!    the pieces, the points at 1/4, 1/2, 3/4 of their shared edges, and two points on the
+//!    bisector of every corner that sticks into the free space (every obstacle vertex, the
+//!    reflex vertices of the room), at `2r + min_overlap` and twice that; seeds with
+//!    clearance `<= r` are skipped. Pieces, bridges, chains and seeded cells are the *cells*.
+//! 5. *Footprint*: a disk of radius `r` lies in a convex cell `{p : a_i.p <= b_i}` (unit
 //!    normals) iff its centre lies in the *shrunk cell* `{p : a_i.p <= b_i - r}` (the
 //!    Minkowski difference `cell ⊖ disk`); redundant sides are dropped (the shrunk cell is
 //!    computed as a clipped polygon and stored by its vertices). Cells whose shrunk version has
 //!    no interior are dropped.
-//! 5. *Overlaps*: two cells are joined when their shrunk cells intersect with depth at least
+//! 6. *Overlaps*: two cells are joined when their shrunk cells intersect with depth at least
 //!    `min_overlap` (m): the Chebyshev centre of the intersection (the point farthest from its
 //!    sides, found by enumerating the vertices of the linear program `max t` s.t.
 //!    `a_i.p + t <= b_i`) is the overlap's *waypoint*, and its distance to the sides is the
 //!    *depth*: the disk of that radius about the waypoint lies in both shrunk cells.
 //!
-//! Halfspace intersections of convex polygons are computed exactly in f64 by clipping
-//! (Sutherland–Hodgman against one half-plane at a time); vertices closer than
-//! [`VERTEX_TOL`] (relative to the map's size) to the line through their neighbours are
-//! removed, which only shrinks a convex polygon.
+//! Half-plane intersections of convex polygons are computed in f64 by clipping
+//! (Sutherland–Hodgman against one half-plane at a time; rounding of the order of 1e-16 of the
+//! map's size, far below [`crate::SET_TOL`]); vertices closer than [`VERTEX_TOL`] (relative to
+//! the map's size) to the line through their neighbours are removed, which only shrinks a
+//! convex polygon. The Hertel–Mehlhorn merge accepts no right turn at all, so every cell lies
+//! in the free space up to that rounding.
 //!
 //! # Route
 //! The route from a start point to the target is the shortest path, by Euclidean length, of
@@ -43,8 +58,7 @@ use std::collections::{BinaryHeap, HashMap};
 
 /// Relative tolerance (times the map's size) of the vertex clean-up: a vertex this close to
 /// the line through its neighbours, or to a neighbour, is removed (which only shrinks a convex
-/// polygon, by at most this times the map's size). Also the tolerance of the convexity test of
-/// the Hertel–Mehlhorn merge (a turn this small counts as straight).
+/// polygon, by at most this times the map's size).
 pub const VERTEX_TOL: f64 = 1e-10;
 
 type V2 = Vector2<f64>;
@@ -56,6 +70,10 @@ pub enum CellKind {
     Piece(usize),
     /// The bridge across the shared edge of two pieces (their indices).
     Bridge(usize, usize),
+    /// The chain of three pieces `(p, q, r)`, `q` adjacent to both (see the module docs).
+    Chain(usize, usize, usize),
+    /// A seeded cell (see the module docs).
+    Seeded,
 }
 
 /// One cell of the cover: a convex polygon in the free space and its shrunk version.
@@ -226,6 +244,61 @@ pub(crate) fn chebyshev(hs: &[(V2, f64)]) -> Option<(V2, f64)> {
     best.filter(|&(_, t)| t >= 0.0)
 }
 
+/// 2-D cross product.
+fn cross2(a: V2, b: V2) -> f64 {
+    a[0] * b[1] - a[1] * b[0]
+}
+
+/// The nearest point of the segment `a`-`b` to `p`.
+fn nearest_on_segment(p: &V2, a: &V2, b: &V2) -> V2 {
+    let e = b - a;
+    let t = ((p - a).dot(&e) / e.norm_squared()).clamp(0.0, 1.0);
+    a + e * t
+}
+
+/// The half-planes of the seeded cell of `seed` (a point of the free space off its boundary):
+/// for every wall segment of the room and every obstacle, the half-plane through its point
+/// nearest to the seed, normal to the direction from the seed to that point. Their
+/// intersection is convex, contains the seed and meets no wall and no obstacle except at
+/// those nearest points (each is separated by its half-plane), so it lies in the free space
+/// (a convex set that contains a point of the room and does not cross its boundary stays in
+/// it). `None` for a seed on a wall or an obstacle.
+pub(crate) fn seeded_halfspaces(map: &Map, seed: &V2) -> Option<Vec<(V2, f64)>> {
+    let mut hs = Vec::new();
+    let mut push = |q: V2| {
+        let d = q - seed;
+        let l = d.norm();
+        if l > 0.0 {
+            let n = d / l;
+            hs.push((n, n.dot(&q)));
+            true
+        } else {
+            false
+        }
+    };
+    let room = map.room();
+    for i in 0..room.len() {
+        if !push(nearest_on_segment(
+            seed,
+            &room[i],
+            &room[(i + 1) % room.len()],
+        )) {
+            return None;
+        }
+    }
+    for o in map.obstacles() {
+        let v = o.vertices();
+        let q = (0..v.len())
+            .map(|i| nearest_on_segment(seed, &v[i], &v[(i + 1) % v.len()]))
+            .min_by(|a, b| (a - seed).norm().total_cmp(&(b - seed).norm()))
+            .expect("an obstacle has vertices");
+        if !push(q) {
+            return None;
+        }
+    }
+    Some(hs)
+}
+
 impl Cover {
     /// Build the cover of `map` for the footprint `radius` (m, `>= 0`), joining cells whose
     /// shrunk cells overlap with depth at least `min_overlap` (m, `> 0`).
@@ -276,33 +349,122 @@ impl Cover {
                 edge_owner.insert(key(&p[i], &p[(i + 1) % p.len()]), k);
             }
         }
+        // adjacency of the pieces: (neighbour, outward normal and offset of the shared edge)
+        let mut adj: Vec<Vec<(usize, V2, f64)>> = vec![Vec::new(); pieces.len()];
         for (k, p) in pieces.iter().enumerate() {
             for i in 0..p.len() {
                 let (a, b) = (p[i], p[(i + 1) % p.len()]);
                 let Some(&l) = edge_owner.get(&key(&b, &a)) else {
                     continue;
                 };
-                if l <= k {
+                if l == k || piece_ws[k].is_none() || piece_ws[l].is_none() {
                     continue;
                 }
-                let (Some(wp), Some(wq)) = (&piece_ws[k], &piece_ws[l]) else {
-                    continue;
-                };
-                // outward normal of P on the shared edge (P counter-clockwise: interior left)
+                // outward normal of piece k on the shared edge (counter-clockwise: interior left)
                 let e = b - a;
                 let n = V2::new(e[1], -e[0]).normalize();
-                let off = n.dot(&a);
-                let on_line = |(na, nb): &(V2, f64), sign: f64| {
-                    (na - n * sign).norm() <= 1e-9 && (nb - off * sign).abs() <= tol * 10.0
-                };
-                let mut hs: Vec<(V2, f64)> = halfspaces(wp)
+                adj[k].push((l, n, n.dot(&a)));
+            }
+        }
+        // bridges (chains of two pieces) and chains of three pieces through a middle one
+        let mut chains: Vec<Vec<usize>> = Vec::new();
+        for (k, nb) in adj.iter().enumerate() {
+            for (i, &(l, _, _)) in nb.iter().enumerate() {
+                if l > k {
+                    chains.push(vec![k, l]);
+                }
+                for &(m, _, _) in &nb[i + 1..] {
+                    if m != l {
+                        chains.push(vec![l, k, m]);
+                    }
+                }
+            }
+        }
+        for chain in chains {
+            let mut hs: Vec<(V2, f64)> = Vec::new();
+            let mut pts: Vec<V2> = Vec::new();
+            for (j, &c) in chain.iter().enumerate() {
+                let w = piece_ws[c].as_ref().expect("adjacent pieces are valid");
+                // the lines of the shared edges with the chain's neighbours are dropped
+                let shared: Vec<(V2, f64)> = [j.checked_sub(1), Some(j + 1)]
                     .into_iter()
-                    .filter(|h| !on_line(h, 1.0))
+                    .flatten()
+                    .filter_map(|i| chain.get(i))
+                    .filter_map(|&d| adj[c].iter().find(|e| e.0 == d).map(|e| (e.1, e.2)))
                     .collect();
-                hs.extend(halfspaces(wq).into_iter().filter(|h| !on_line(h, -1.0)));
-                let pts: Vec<V2> = wp.vertices().iter().chain(wq.vertices()).copied().collect();
-                if let Some(w) = halfspace_polygon(bbox(&pts), &hs, tol) {
-                    polys.push((w, CellKind::Bridge(k, l)));
+                hs.extend(halfspaces(w).into_iter().filter(|(na, nb)| {
+                    !shared
+                        .iter()
+                        .any(|(n, o)| (na - n).norm() <= 1e-9 && (nb - o).abs() <= 10.0 * tol)
+                }));
+                pts.extend(w.vertices());
+            }
+            let kind = if chain.len() == 2 {
+                CellKind::Bridge(chain[0], chain[1])
+            } else {
+                CellKind::Chain(chain[0], chain[1], chain[2])
+            };
+            if let Some(w) = halfspace_polygon(bbox(&pts), &hs, tol) {
+                polys.push((w, kind));
+            }
+        }
+        // seeded cells: about seeds in the pieces, on their shared edges and beside the
+        // corners of the obstacles and of the room
+        let mut seeds: Vec<V2> = Vec::new();
+        for w in piece_ws.iter().flatten() {
+            if let Some((c, _)) = chebyshev(&halfspaces(w)) {
+                seeds.push(c);
+            }
+        }
+        for (k, nb) in adj.iter().enumerate() {
+            for &(l, n, off) in nb {
+                if l < k {
+                    continue;
+                }
+                // the shared edge: the part of piece k's boundary on the line (n, off)
+                let w = piece_ws[k].as_ref().expect("valid");
+                let on: Vec<V2> = w
+                    .vertices()
+                    .iter()
+                    .copied()
+                    .filter(|v| (n.dot(v) - off).abs() <= 10.0 * tol)
+                    .collect();
+                if on.len() == 2 {
+                    for t in [0.25, 0.5, 0.75] {
+                        seeds.push(on[0] + (on[1] - on[0]) * t);
+                    }
+                }
+            }
+        }
+        let step = 2.0 * radius + min_overlap;
+        for (poly, sign) in std::iter::once((map.room(), -1.0))
+            .chain(map.obstacles().iter().map(|o| (o.vertices(), 1.0)))
+        {
+            let n = poly.len();
+            for i in 0..n {
+                let (a, v, b) = (poly[(i + n - 1) % n], poly[i], poly[(i + 1) % n]);
+                let out = |e: V2| V2::new(e[1], -e[0]).normalize();
+                // outward normals of the two edges at v (polygons counter-clockwise)
+                let bis = out(v - a) + out(b - v);
+                let turn = cross2(v - a, b - v);
+                // corners that stick into the free space: every obstacle vertex, the room's
+                // reflex vertices
+                if bis.norm() == 0.0 || (sign < 0.0 && turn >= 0.0) {
+                    continue;
+                }
+                let dir = bis.normalize() * sign;
+                for d in [step, 2.0 * step] {
+                    seeds.push(v + dir * d);
+                }
+            }
+        }
+        for seed in seeds {
+            if map.clearance(&seed) <= radius {
+                continue;
+            }
+            if let Some(hs) = seeded_halfspaces(map, &seed) {
+                if let Some(w) = halfspace_polygon((lo, hi), &hs, tol) {
+                    polys.push((w, CellKind::Seeded));
                 }
             }
         }
@@ -349,9 +511,11 @@ impl Cover {
                 if poly.len() < 3 {
                     continue;
                 }
-                let mut hs = halfspaces(sa);
-                hs.extend(halfspaces(sb));
-                if let Some((w, depth)) = chebyshev(&hs) {
+                // the Chebyshev centre of the intersection, from its own (non-redundant) sides
+                let Some(inter) = clean(poly, tol).and_then(|v| Workspace::polygon(&v).ok()) else {
+                    continue;
+                };
+                if let Some((w, depth)) = chebyshev(&halfspaces(&inter)) {
                     if depth >= min_overlap {
                         overlaps.push(Overlap {
                             cells: (a, b),
@@ -586,7 +750,7 @@ fn hertel_mehlhorn(map: &Map, tol: f64) -> Result<Vec<Vec<V2>>> {
         let ib = b.iter().position(|&v| v == i).expect("edge in piece");
         merged.extend((1..b.len() - 1).map(|s| b[(ib + s) % b.len()]));
         let pts: Vec<V2> = merged.iter().map(|&v| verts[v]).collect();
-        if !is_convex(&pts, tol) {
+        if !is_convex(&pts) {
             continue;
         }
         for s in 0..merged.len() {
@@ -604,14 +768,14 @@ fn hertel_mehlhorn(map: &Map, tol: f64) -> Result<Vec<Vec<V2>>> {
         .collect())
 }
 
-/// Whether a counter-clockwise vertex list is convex (turns below `tol` relative count as
-/// straight).
-fn is_convex(p: &[V2], tol: f64) -> bool {
+/// Whether a counter-clockwise vertex list is convex: no turn to the right (straight turns,
+/// `cross == 0`, allowed; the clean-up removes them, which for a convex polygon only shrinks
+/// it, so a piece never reaches beyond the free space).
+fn is_convex(p: &[V2]) -> bool {
     let n = p.len();
     (0..n).all(|i| {
         let (a, b, c) = (p[i], p[(i + 1) % n], p[(i + 2) % n]);
         let (e1, e2) = (b - a, c - b);
-        let cross = e1[0] * e2[1] - e1[1] * e2[0];
-        cross >= -tol * e1.norm().max(e2.norm())
+        e1[0] * e2[1] - e1[1] * e2[0] >= 0.0
     })
 }

@@ -102,9 +102,11 @@ pub struct NavigatorReport {
 ///   cell (the chain of [`crate::Controller`]'s tolerances): by Lemma 1 the arc between the
 ///   samples lies in the shrunk cell (to [`crate::SET_TOL`]), so the footprint disk lies in
 ///   the cell, a subset of the free space: out of every obstacle and inside the room, at the
-///   samples and between them, with clearance `>= radius - SET_TOL`. This needs only the
-///   exact model (the measured state is the predicted one up to the controller's
-///   `state_tolerance`).
+///   samples and between them, with clearance `>= radius - SET_TOL` (up to the rounding of
+///   the cells, see [`Cover`]). This holds for every state the controller accepts: a measured
+///   state off the plan is planned from as it is (or projected onto the shrunk cell if it is
+///   at most `state_tolerance` outside, the robot's arc then moves by as much), and a state
+///   further out is an error, never an unchecked input.
 /// * *Parking*: if each phase's controller converges to its goal (Theorem 6 with
 ///   `beta >= q/r` of that phase, [`NavigatorReport::step`]`.beta_satisfies_theorem`; checked
 ///   numerically otherwise), the robot reaches x*: the goal `w_i` lies at depth `>= min_overlap`

@@ -320,6 +320,8 @@ impl PyNavigator {
                 let kind = match c.kind {
                     CellKind::Piece(_) => "piece",
                     CellKind::Bridge(..) => "bridge",
+                    CellKind::Chain(..) => "chain",
+                    CellKind::Seeded => "seeded",
                 };
                 (
                     c.polygon.vertices().to_vec(),
@@ -368,7 +370,7 @@ impl PyNavigator {
 
     /// The cells of the cover: a list of dicts with ``polygon`` (vertices, shape (n, 2)),
     /// ``shrunk`` (the polygon shrunk by the radius: the workspace of its phase's controller)
-    /// and ``kind`` (``"piece"`` or ``"bridge"``).
+    /// and ``kind`` (``"piece"``, ``"bridge"``, ``"chain"`` or ``"seeded"``).
     #[getter]
     fn cells<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
         self.cells

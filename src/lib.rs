@@ -9,6 +9,10 @@
 //! keeps every applied input admissible (the value decrease (25) is guaranteed at nominal steps
 //! when `beta >= q/r`, Lemma 5, and is checked along every simulated loop otherwise).
 //!
+//! Beyond the paper, [`Navigator`] parks the robot in a room with static obstacles by
+//! composing tailored controllers over overlapping convex cells of the free space ([`Map`],
+//! [`Cover`]; cargo feature `navigation`, on by default).
+//!
 //! Variables of one step are ordered `(x1, x2, x3, u1, u2)`: position (m), heading (rad, from the
 //! x1 axis), forward speed (m/s), turn rate (rad/s).
 //!

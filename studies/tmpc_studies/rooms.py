@@ -269,9 +269,15 @@ def run_map(name: str, starts: np.ndarray, horizon: int = 1, keep: int = 0) -> d
 
 
 def _stats(v: np.ndarray) -> dict[str, float | None]:
+    """Median, 99th percentile and maximum [ms] of times in seconds."""
     if len(v) == 0:
-        return {"median_ms": None, "max_ms": None}
-    return {"median_ms": float(np.median(v) * 1e3), "max_ms": float(np.max(v) * 1e3)}
+        return {"median_ms": None, "p99_ms": None, "max_ms": None, "count": 0}
+    return {
+        "median_ms": float(np.median(v) * 1e3),
+        "p99_ms": float(np.percentile(v, 99) * 1e3),
+        "max_ms": float(np.max(v) * 1e3),
+        "count": len(v),
+    }
 
 
 def run(out: str | Path, *, starts: int = 340, horizon: int = 1, seed: int = 0,
@@ -340,22 +346,22 @@ def run(out: str | Path, *, starts: int = 340, horizon: int = 1, seed: int = 0,
 
 def format_table(summary: dict[str, Any]) -> str:
     """The summary as a text table."""
-    head = (f"{'map':30s} {'parked':>9s} {'coll.':>5s} {'cover':>6s} {'steps med/max':>13s} "
-            f"{'step ms med/max':>16s} {'switch ms med/max':>18s}")  # fmt: skip
+    head = (f"{'map':28s} {'parked':>9s} {'coll.':>5s} {'cover':>6s} {'steps med/max':>13s} "
+            f"{'step ms med/p99/max':>20s} {'switch ms med/p99/max':>22s}")  # fmt: skip
     lines = [head, "-" * len(head)]
 
     def mm(d: dict[str, float | None]) -> str:
         if d["median_ms"] is None:
             return "-"
-        return f"{d['median_ms']:.3f}/{d['max_ms']:.1f}"
+        return f"{d['median_ms']:.3f}/{d['p99_ms']:.2f}/{d['max_ms']:.1f}"
 
     for name, s in summary["maps"].items():
         steps = "-" if s["park_steps_median"] is None else (
             f"{s['park_steps_median']:.0f}/{s['park_steps_max']}")  # fmt: skip
         lines.append(
-            f"{name:30s} {s['reached']:>4d}/{s['runs']:<4d} {s['collisions']:>5d} "
-            f"{100 * s['coverage']:>5.1f}% {steps:>13s} {mm(s['step_time']):>16s} "
-            f"{mm(s['switch_time']):>18s}"
+            f"{name:28s} {s['reached']:>4d}/{s['runs']:<4d} {s['collisions']:>5d} "
+            f"{100 * s['coverage']:>5.1f}% {steps:>13s} {mm(s['step_time']):>20s} "
+            f"{mm(s['switch_time']):>22s}"
         )
     lines.append(
         f"total: {summary['reached']}/{summary['runs']} parked, {summary['collisions']} "

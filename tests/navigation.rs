@@ -282,7 +282,7 @@ fn routes_chain_overlapping_cells() {
                         "{name}"
                     );
                 }
-                length += (g - from).norm();
+                length += (g - from).norm() + cover.min_overlap();
                 from = *g;
             }
             assert!((length - r.length).abs() <= 1e-9 * (1.0 + length), "{name}");

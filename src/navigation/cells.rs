@@ -44,10 +44,12 @@
 //! in the free space up to that rounding.
 //!
 //! # Route
-//! The route from a start point to the target is the shortest path, by Euclidean length, of
-//! the polyline start → waypoint → ... → waypoint → target in which consecutive points lie in a
-//! common shrunk cell (so every segment is in that convex cell): Dijkstra on the graph whose
-//! nodes are the start, the target and each overlap's waypoint entered from either side.
+//! The route from a start point to the target is the shortest path of the polyline start →
+//! waypoint → ... → waypoint → target in which consecutive points lie in a common shrunk cell
+//! (so every segment is in that convex cell), by the metric *Euclidean length plus
+//! `min_overlap` per leg* (the per-leg term makes the route prefer fewer phases, each of
+//! which costs a cold solve, when waypoints coincide): Dijkstra on the graph whose nodes are
+//! the start, the target and each overlap's waypoint entered from either side.
 
 use super::map::{signed_area2, Map};
 use crate::error::{Error, Result};
@@ -117,7 +119,8 @@ pub struct Route {
     /// The goal of each phase: the waypoint in the overlap of its cell and the next one, the
     /// target for the last phase (positions).
     pub goals: Vec<V2>,
-    /// Length of the polyline start → goals (m), the metric the route minimises.
+    /// The route's metric: length of the polyline start → goals (m) plus `min_overlap` per
+    /// leg (one leg per phase).
     pub length: f64,
 }
 
@@ -640,7 +643,7 @@ impl Cover {
                     next.push(1);
                 }
                 for v in next {
-                    let nd = d + (pos(v) - pos(u)).norm();
+                    let nd = d + (pos(v) - pos(u)).norm() + self.min_overlap;
                     if nd < dist[v] {
                         dist[v] = nd;
                         prev[v] = Some((u, c));

@@ -183,7 +183,7 @@ pub struct PyNavigationLoop {
     route_cells: Vec<usize>,
     /// Goal of each phase (waypoint positions, the target's last), shape (m, 2).
     goals: Py<PyArray2<f64>>,
-    /// Length of the route's polyline [m].
+    /// The route's metric: polyline length plus ``min_overlap`` per leg [m].
     route_length: f64,
 }
 

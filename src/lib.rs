@@ -57,8 +57,9 @@ pub use maneuver::{guess_24, maneuvers, Direction, Maneuver, Split, TERMINAL_TOL
 pub use model::{xi, Discretization, Input, Robot, State, MAX_ROBOT_RATE, MIN_ROBOT_RATE};
 #[cfg(feature = "navigation")]
 pub use navigation::{
-    simulate_navigator, Cell, CellKind, Cover, Map, NavigationLoop, Navigator, NavigatorReport,
-    NavigatorSettings, NavigatorSpec, Overlap, Route, MAX_OBSTACLES, VERTEX_TOL,
+    simulate_navigator, simulate_navigator_with, Cell, CellKind, Cover, Map, NavigationLoop,
+    Navigator, NavigatorReport, NavigatorSettings, NavigatorSpec, Overlap, Route, MAX_OBSTACLES,
+    VERTEX_TOL,
 };
 pub use ocp::{Ocp, OcpSpec, SequenceEval, MAX_HORIZON, MAX_STAGE_COST, MAX_TARGET_HEADING};
 pub use sets::{

@@ -559,3 +559,17 @@ fn closed_loops_park_without_collision() {
         }
     }
 }
+
+#[test]
+fn an_interrupted_navigation_stops_at_the_asked_step() {
+    let (_, map, target) = maps().remove(0);
+    let mut nav = Navigator::new(spec(target, RADIUS), map, NavigatorSettings::default()).unwrap();
+    let mut calls = Vec::new();
+    let r = tmpc::simulate_navigator_with(&mut nav, &State::new(3.5, 0.5, 0.0), 50, &mut |k| {
+        calls.push(k);
+        k == 3
+    });
+    assert_eq!(r.unwrap_err(), Error::Interrupted);
+    assert_eq!(calls, vec![0, 1, 2, 3]);
+    assert!(nav.phase_controller(0).is_some());
+}

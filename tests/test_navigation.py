@@ -5,8 +5,10 @@ rooms study."""
 
 from __future__ import annotations
 
+import copy
 import json
 import math
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -77,7 +79,7 @@ def test_step_reports_the_phase_and_switches() -> None:
     nav = rooms.make_navigator("corridor with a parking bay")
     assert nav.route is None and nav.last_step is None
     x = np.array([0.5, 0.5, 0.0])
-    infos = []
+    infos: list[tmpc.NavigatorStepInfo] = []
     f = tmpc.discretize
     for _ in range(120):
         u = nav.step(x)
@@ -104,3 +106,50 @@ def test_the_study_runs_small(tmp_path: Path) -> None:
     assert (tmp_path / "rooms.png").stat().st_size > 10_000
     assert summary["switch_time"]["max_ms"] is not None
     assert "total: 24/24 parked, 0 collisions" in rooms.format_table(summary)
+
+
+def test_navigator_pickles_and_copies() -> None:
+    nav = rooms.make_navigator("L-shaped room")
+    x0 = [3.5, 0.5, 0.0]
+    a = tmpc.simulate(nav, x0, 80)
+    for other in [pickle.loads(pickle.dumps(nav)), copy.deepcopy(nav)]:
+        assert isinstance(other, tmpc.Navigator) and other.route is None
+        assert other.radius == nav.radius and np.array_equal(other.target, nav.target)
+        assert len(other.cells) == len(nav.cells)
+        b = tmpc.simulate(other, x0, 80)
+        # deterministic: the same loop (step times aside)
+        assert np.array_equal(a.x, b.x) and a.switch_steps == b.switch_steps
+    m = pickle.loads(pickle.dumps(nav.map))
+    assert np.array_equal(m.room, nav.map.room)
+
+
+def test_ctrl_c_interrupts_a_long_navigation() -> None:
+    import signal
+    import subprocess
+    import sys
+
+    if not hasattr(signal, "setitimer"):
+        pytest.skip("needs setitimer()")
+    code = (
+        "import signal, time, tmpc\n"
+        "from tmpc_studies import rooms\n"
+        "def handler(signum, frame):\n"
+        "    raise KeyboardInterrupt\n"
+        "signal.signal(signal.SIGALRM, handler)\n"
+        "nav = rooms.make_navigator('L-shaped room')\n"
+        "signal.setitimer(signal.ITIMER_REAL, 0.5)\n"
+        "t = time.monotonic()\n"
+        "try:\n"
+        "    tmpc.simulate(nav, [3.5, 0.5, 0.0], 5_000_000)\n"
+        "    print('finished')\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', time.monotonic() - t)\n"
+        "nav.reset()\n"
+        "nav.step([3.5, 0.5, 0.0])\n"  # still usable
+        "print('usable')\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    lines = r.stdout.split("\n")
+    assert r.returncode == 0, r.stderr
+    assert lines[0].startswith("interrupted") and float(lines[0].split()[1]) < 5.0, r.stdout
+    assert lines[1] == "usable"

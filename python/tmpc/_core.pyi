@@ -329,7 +329,7 @@ def simulate(ctrl: Controller, x0: npt.ArrayLike, steps: int = 60) -> ClosedLoop
     """Closed loop (20) from ``x0`` (resets the warm start first); releases the GIL.
 
     A :class:`Navigator` returns a :class:`NavigationLoop` (its phases and switches; a failed
-    step raises without ``closed_loop``; no Ctrl-C check inside the loop).
+    step raises without ``closed_loop``; Ctrl-C is checked as for a controller).
 
     ``steps`` lies in ``0 ..= 10_000_000``. When a step fails, the exception (:class:`TmpcError`,
     :class:`SolverError`, or ``KeyboardInterrupt`` on Ctrl-C, checked about every 20 ms from the
@@ -473,7 +473,8 @@ class NavigationLoop:
 class Navigator:
     """One tailored controller per phase of a route through overlapping convex cells of the
     free space shrunk by the footprint ``radius``; the route is planned at the first
-    :meth:`step` (does not pickle)."""
+    :meth:`step`. Pickles and copies (a new navigator from the same arguments, without the
+    route and the warm starts)."""
 
     def __new__(
         cls,
@@ -512,3 +513,19 @@ class Navigator:
     def last_step(self) -> NavigatorStepInfo | None: ...
     def reset(self) -> None:
         """Forget the route and the warm starts."""
+    @staticmethod
+    def _rebuild(
+        robot: Robot,
+        map: Map,
+        target: npt.ArrayLike,
+        dt: float,
+        horizon: int,
+        eta: float,
+        Q: npt.ArrayLike,
+        R: npt.ArrayLike,
+        beta: float,
+        radius: float,
+        min_overlap: float,
+        max_iterations: int,
+        real_time: bool,
+    ) -> Navigator: ...

@@ -21,6 +21,6 @@ mod navigator;
 pub use cells::{Cell, CellKind, Cover, Overlap, Route, VERTEX_TOL};
 pub use map::{Map, MAX_OBSTACLES};
 pub use navigator::{
-    simulate_navigator, NavigationLoop, Navigator, NavigatorReport, NavigatorSettings,
-    NavigatorSpec,
+    simulate_navigator, simulate_navigator_with, NavigationLoop, Navigator, NavigatorReport,
+    NavigatorSettings, NavigatorSpec,
 };

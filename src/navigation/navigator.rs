@@ -389,6 +389,21 @@ pub struct NavigationLoop {
 /// # Errors
 /// `steps` above [`MAX_SIMULATION_STEPS`]; a step that fails (the first names `x0`).
 pub fn simulate_navigator(nav: &mut Navigator, x0: &State, steps: usize) -> Result<NavigationLoop> {
+    simulate_navigator_with(nav, x0, steps, &mut |_| false)
+}
+
+/// [`simulate_navigator`] with an interruption hook: `interrupt(k)` is called before step `k`;
+/// when it returns true the loop stops with [`Error::Interrupted`] (the Python bindings use it
+/// to react to Ctrl-C).
+///
+/// # Errors
+/// As [`simulate_navigator`], plus [`Error::Interrupted`].
+pub fn simulate_navigator_with(
+    nav: &mut Navigator,
+    x0: &State,
+    steps: usize,
+    interrupt: &mut dyn FnMut(usize) -> bool,
+) -> Result<NavigationLoop> {
     if steps > MAX_SIMULATION_STEPS {
         return Err(Error::InvalidArgument {
             name: "steps",
@@ -415,6 +430,9 @@ pub fn simulate_navigator(nav: &mut Navigator, x0: &State, steps: usize) -> Resu
     let mut plan_time = Duration::ZERO;
     let mut x = *x0;
     for k in 0..=steps {
+        if interrupt(k) {
+            return Err(Error::Interrupted);
+        }
         let rep = nav.step_report(&x).map_err(|e| rename_x(e, k))?;
         if k == 0 {
             plan_time = rep.plan_time;

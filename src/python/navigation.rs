@@ -2,7 +2,7 @@
 
 use super::*;
 use crate::{
-    simulate_navigator, CellKind, Map, NavigationLoop, Navigator, NavigatorReport,
+    simulate_navigator_with, CellKind, Map, NavigationLoop, Navigator, NavigatorReport,
     NavigatorSettings, NavigatorSpec,
 };
 
@@ -241,6 +241,7 @@ pub struct PyNavigator {
     inner: Mutex<Navigator>,
     map: Map,
     spec: NavigatorSpec,
+    settings: NavigatorSettings,
     cells: Vec<CellRows>,
     overlaps: Vec<(usize, usize, Vector2<f64>, f64)>,
 }
@@ -261,8 +262,30 @@ impl PyNavigator {
         x0: &State,
         steps: usize,
     ) -> PyResult<PyNavigationLoop> {
-        let nl = py.detach(|| self.with_inner(|n| simulate_navigator(n, x0, steps)))?;
-        PyNavigationLoop::new(py, &nl)
+        // the exception a signal handler raised (KeyboardInterrupt for Ctrl-C)
+        let mut signalled: Option<PyErr> = None;
+        let out = py.detach(|| {
+            let mut last_check = Instant::now();
+            let mut interrupt = |_k: usize| -> bool {
+                if last_check.elapsed() < SIGNAL_CHECK_PERIOD {
+                    return false;
+                }
+                last_check = Instant::now();
+                match Python::attach(|py| py.check_signals()) {
+                    Ok(()) => false,
+                    Err(e) => {
+                        signalled = Some(e);
+                        true
+                    }
+                }
+            };
+            self.with_inner(|n| simulate_navigator_with(n, x0, steps, &mut interrupt))
+        });
+        match (out, signalled) {
+            (Ok(nl), _) => PyNavigationLoop::new(py, &nl),
+            (Err(_), Some(sig)) => Err(sig),
+            (Err(e), None) => Err(e),
+        }
     }
 }
 
@@ -340,6 +363,7 @@ impl PyNavigator {
             inner: Mutex::new(nav),
             map: map.inner.clone(),
             spec,
+            settings,
             cells,
             overlaps,
         })
@@ -455,6 +479,79 @@ impl PyNavigator {
                 Ok(())
             })
         })
+    }
+
+    /// Pickle support: rebuilt by the constructor (with the same arguments; the route and
+    /// the warm starts are not kept).
+    fn __reduce__<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyTuple>)> {
+        let s = &self.spec;
+        let args: Vec<Bound<'py, PyAny>> = vec![
+            Bound::new(py, PyRobot { inner: s.robot })?.into_any(),
+            Bound::new(
+                py,
+                PyMap {
+                    inner: self.map.clone(),
+                },
+            )?
+            .into_any(),
+            vector_array(py, s.target.as_slice()).into_any(),
+            PyFloat::new(py, s.dt).into_any(),
+            s.horizon.into_pyobject(py)?.into_any(),
+            PyFloat::new(py, s.eta).into_any(),
+            matrix_array(py, &s.q).into_any(),
+            matrix_array(py, &s.r).into_any(),
+            PyFloat::new(py, s.beta).into_any(),
+            PyFloat::new(py, s.radius).into_any(),
+            PyFloat::new(py, self.settings.min_overlap).into_any(),
+            self.settings
+                .controller
+                .sqp
+                .max_iterations
+                .into_pyobject(py)?
+                .into_any(),
+            pyo3::types::PyBool::new(py, self.settings.controller.real_time)
+                .to_owned()
+                .into_any(),
+        ];
+        let args = PyTuple::new(py, args)?;
+        Ok((py.get_type::<Self>().getattr("_rebuild")?, args))
+    }
+
+    /// Rebuild from the arguments of :meth:`__reduce__` (pickle and copy).
+    #[staticmethod]
+    fn _rebuild(
+        robot: PyRef<'_, PyRobot>,
+        map: PyRef<'_, PyMap>,
+        target: &Bound<'_, PyAny>,
+        dt: f64,
+        horizon: BigInt,
+        eta: f64,
+        Q: &Bound<'_, PyAny>,
+        R: &Bound<'_, PyAny>,
+        beta: f64,
+        radius: f64,
+        min_overlap: f64,
+        max_iterations: BigInt,
+        real_time: bool,
+    ) -> PyResult<Self> {
+        Self::new(
+            robot,
+            map,
+            target,
+            dt,
+            horizon,
+            eta,
+            Q,
+            R,
+            beta,
+            radius,
+            min_overlap,
+            max_iterations,
+            real_time,
+        )
     }
 
     fn __repr__(&self) -> String {

@@ -252,7 +252,7 @@ def run_map(name: str, starts: np.ndarray, horizon: int = 1, keep: int = 0) -> d
         )
         rows.append(row)
         if i < keep:
-            loops.append(x[: (len(x) if k is None else k + 1)])
+            loops.append({"x": x[: (len(x) if k is None else k + 1)], "goals": np.asarray(nl.goals)})
     return {
         "rows": rows,
         "step_times": np.concatenate(step_times) if step_times else np.zeros(0),
@@ -381,15 +381,17 @@ def plot_rooms(results: dict[str, dict[str, Any]], path: Path) -> None:
         ax.add_patch(Polygon(res["room"], closed=True, fill=False, lw=1.5, color="k"))
         for o in res["obstacles"]:
             ax.add_patch(Polygon(o, closed=True, color="0.55"))
-        for i, c in enumerate(res["cells"]):
-            ax.add_patch(Polygon(c, closed=True, fill=True, alpha=0.10, color=f"C{i % 10}",
-                                 lw=0.6))  # fmt: skip
-        w = res["waypoints"]
-        if len(w):
-            ax.plot(w[:, 0], w[:, 1], "k.", ms=3, label="waypoints")
-        for x in res["loops"]:
-            ax.plot(x[:, 0], x[:, 1], "-", lw=0.9)
-            ax.plot(x[0, 0], x[0, 1], "o", ms=2.5, color="k")
+        # the shrunk cells (thin outlines; many overlap)
+        for c in res["cells"]:
+            ax.add_patch(Polygon(c, closed=True, fill=False, lw=0.4, color="0.6", alpha=0.6))
+        for j, loop in enumerate(res["loops"]):
+            x, g = loop["x"], loop["goals"]
+            color = f"C{j % 10}"
+            ax.plot(x[:, 0], x[:, 1], "-", lw=1.0, color=color)
+            ax.plot(x[0, 0], x[0, 1], "o", ms=4, mfc="none", color=color)
+            # the route's waypoints (the last goal is x*)
+            ax.plot(g[:-1, 0], g[:-1, 1], "D", ms=3, color=color,
+                    label="waypoints" if j == 0 else None)  # fmt: skip
         t = res["target"]
         ax.plot(t[0], t[1], "r*", ms=10, label="x*")
         ax.arrow(t[0], t[1], 0.25 * math.cos(t[2]), 0.25 * math.sin(t[2]), color="r",
@@ -400,8 +402,8 @@ def plot_rooms(results: dict[str, dict[str, Any]], path: Path) -> None:
         ax.set_xlabel("x1 [m]")
     np.atleast_1d(axes)[0].set_ylabel("x2 [m]")
     np.atleast_1d(axes)[0].legend(loc="upper right", fontsize=7)
-    fig.suptitle(f"Parking among obstacles: shrunk cells (radius {RADIUS} m), waypoints, "
-                 "closed loops", fontsize=11)  # fmt: skip
+    fig.suptitle(f"Parking among obstacles: shrunk cells (radius {RADIUS} m, grey), closed "
+                 "loops from random starts (circles) with their waypoints", fontsize=11)  # fmt: skip
     fig.tight_layout()
     fig.savefig(path, dpi=150)
 

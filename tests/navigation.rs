@@ -573,3 +573,31 @@ fn an_interrupted_navigation_stops_at_the_asked_step() {
     assert_eq!(calls, vec![0, 1, 2, 3]);
     assert!(nav.phase_controller(0).is_some());
 }
+
+#[test]
+fn the_robots_own_radius_is_the_footprint() {
+    let (_, map, target) = maps().remove(2);
+    let x0 = State::new(0.5, 0.5, 1.0);
+    let mut a = Navigator::new(
+        spec(target, RADIUS),
+        map.clone(),
+        NavigatorSettings::default(),
+    )
+    .unwrap();
+    let mut own = spec(target, 0.0);
+    own.robot = own.robot.with_radius(RADIUS).unwrap();
+    let mut b = Navigator::new(own, map, NavigatorSettings::default()).unwrap();
+    assert_eq!(b.spec().radius, RADIUS);
+    assert_eq!(a.spec().robot.radius(), RADIUS);
+    let la = simulate_navigator(&mut a, &x0, 120).unwrap();
+    let lb = simulate_navigator(&mut b, &x0, 120).unwrap();
+    assert_eq!(la.closed_loop.states, lb.closed_loop.states);
+    // each phase's OCP shrinks its cell by the radius itself: the cover's shrunk cell
+    let c = la.route.cells[0];
+    let ocp = a.phase_controller(0).unwrap().ocp();
+    let cell = &a.cover().cells()[c];
+    for p in cell.shrunk.vertices() {
+        assert!(ocp.workspace().max_constraint(p).abs() <= 1e-12);
+    }
+    assert_eq!(ocp.workspace().len(), cell.shrunk.len());
+}

@@ -19,7 +19,8 @@ pub struct NavigatorSpec {
     /// The robot.
     pub robot: Robot,
     /// Footprint radius (m): the robot occupies the disk of this radius about its reference
-    /// point `(x1, x2)`.
+    /// point `(x1, x2)`. 0 takes the robot's own ([`Robot::radius`]); two different nonzero
+    /// radii are an error. [`Navigator::spec`] holds the radius used, and the robot with it.
     pub radius: f64,
     /// The parking pose x*.
     pub target: State,
@@ -146,8 +147,29 @@ impl Navigator {
     /// Invalid parameters (naming them as [`Controller::new`] does), `settings` with
     /// `normalize_heading` off (naming `settings`), a radius too large for every cell, a
     /// target in no shrunk cell (naming `target`).
-    pub fn new(spec: NavigatorSpec, map: Map, settings: NavigatorSettings) -> Result<Self> {
+    pub fn new(mut spec: NavigatorSpec, map: Map, settings: NavigatorSettings) -> Result<Self> {
         check_all_finite("target", spec.target.as_slice())?;
+        // the footprint: `radius`, or the robot's own (Robot::with_radius); not two different
+        let own = spec.robot.radius();
+        if own > 0.0 && spec.radius > 0.0 && own != spec.radius {
+            return Err(Error::InvalidArgument {
+                name: "radius",
+                reason: format!(
+                    "{} differs from the robot's footprint radius {own} (give one of them)",
+                    spec.radius
+                ),
+            });
+        }
+        if spec.radius == 0.0 {
+            spec.radius = own;
+        }
+        crate::error::check_finite("radius", spec.radius)?;
+        if spec.radius < 0.0 {
+            return Err(Error::InvalidArgument {
+                name: "radius",
+                reason: format!("must be >= 0, got {}", spec.radius),
+            });
+        }
         if !settings.controller.normalize_heading {
             return Err(Error::InvalidArgument {
                 name: "settings",
@@ -157,6 +179,7 @@ impl Navigator {
             });
         }
         let cover = Cover::new(&map, spec.radius, settings.min_overlap)?;
+        spec.robot = spec.robot.with_radius(spec.radius)?;
         let t = spec.target.xy();
         let Some(&c) = cover.cells_containing(&t, 0.0).first() else {
             return Err(Error::OutsideSet {
@@ -347,10 +370,13 @@ impl Navigator {
 }
 
 /// The OCP of a phase: cell `c`'s shrunk polygon and the phase's target.
+/// The robot carries the footprint radius ([`Robot::with_radius`], set by [`Navigator::new`]),
+/// so the OCP shrinks the cell itself (`C ⊖ disk`, which is the cover's shrunk cell up to
+/// rounding); the switch tests use the OCP's own shrunk set ([`Ocp::workspace`]).
 fn phase_spec(spec: &NavigatorSpec, cover: &Cover, c: usize, target: State) -> OcpSpec {
     OcpSpec {
         robot: spec.robot,
-        workspace: cover.cells()[c].shrunk.clone(),
+        workspace: cover.cells()[c].polygon.clone(),
         target,
         dt: spec.dt,
         horizon: spec.horizon,

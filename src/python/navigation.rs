@@ -334,7 +334,9 @@ impl PyNavigator {
             r,
             beta,
         };
-        let nav = guarded(|| Navigator::new(spec.clone(), map.inner.clone(), settings))?;
+        let nav = guarded(|| Navigator::new(spec, map.inner.clone(), settings))?;
+        // the radius used (the robot's own when ``radius`` is 0)
+        let spec = nav.spec().clone();
         let cells = nav
             .cover()
             .cells()
@@ -376,7 +378,7 @@ impl PyNavigator {
             inner: self.map.clone(),
         }
     }
-    /// Footprint radius [m].
+    /// Footprint radius [m] (``radius``, or the robot's own when it was 0).
     #[getter]
     fn radius(&self) -> f64 {
         self.spec.radius

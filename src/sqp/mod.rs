@@ -19,14 +19,27 @@
 //! linearized dynamics and g rows is solved instead; Clarabel's output is used as a step only
 //! when its status is `Solved` (or `AlmostSolved`).
 //!
+//! # The QP of an iteration
+//! Tried in this order, each taken only when it stands for the full QP:
+//! 1. the active-set QP ([`SqpSettings::active_set_qp`]): the rows predicted active by the
+//!    current multipliers as equalities, solved by Clarabel at its initial point (one
+//!    factorization), taken if its solution is a KKT point of the full QP;
+//! 2. the screened QP ([`SqpSettings::screen_qp`]): without the rows of g ∈ C, X and E, taken if
+//!    every omitted row holds with a margin;
+//! 3. the full QP, then the elastic QP if the full one is infeasible or fails.
+//!
+//! A shortcut whose rows (a subset of the full QP's) are infeasible proves the full QP
+//! infeasible: the elastic QP is solved next. This is the case at rest near x*, where the
+//! linearized nonholonomic model cannot reach x* exactly.
+//!
 //! # Termination
 //! Converged when the scaled stationarity `||∇J + A^T z||_inf / max(1, ||∇J||_inf)` and the
 //! complementarity are below [`SqpSettings::kkt_tolerance`] and the constraint violation is below
 //! [`SqpSettings::feasibility_tolerance`]. Otherwise the status says why it stopped.
 //!
 //! # Allocation
-//! All buffers and the two Clarabel solvers (normal and elastic) are created once per problem
-//! shape; each iteration refills them with `update_P/q/A/b` (presolve off, structural zeros
+//! All buffers and the four Clarabel solvers (full, elastic, screened and active-set) are
+//! created once per problem shape; each iteration refills them with `update_P/q/A/b` (presolve off, structural zeros
 //! kept), so a solve does not allocate in the SQP loop.
 
 mod constraints;
@@ -39,7 +52,8 @@ use self::constraints::StageEval;
 use self::hessian::HESSIAN_BANDWIDTH;
 use self::layout::Layout;
 use self::qp::{
-    clarabel_settings, copy_into_elastic, prebuild, solve_qp, Qp, QpOutcome, Screened, StageSlots,
+    clarabel_settings, copy_into_elastic, prebuild, solve_qp, ActiveSet, Qp, QpOutcome, Screened,
+    StageSlots, ACTIVE_SET_RESIDUAL,
 };
 use crate::cost::CostEval;
 use crate::model::{Input, State};
@@ -72,6 +86,11 @@ pub(crate) const ACTIVE_MULTIPLIER_REL: f64 = 1e-6;
 /// Smallest slack (in the units of the row: m for g ∈ C and X, rad for E) of every omitted row
 /// at the solution of the screened QP for it to stand for the full QP.
 pub const SCREEN_MARGIN: f64 = 1e-6;
+
+/// How many times the active-set QP's active set is updated (rows with negative multipliers
+/// out, violated rows in) before the screened QP is solved instead. Each update is one more
+/// Clarabel solve at its initial point (one factorization).
+pub(crate) const ACTIVE_SET_UPDATES: usize = 3;
 
 /// Largest iteration cap ([`SqpSettings::max_iterations`], and the caps of
 /// [`crate::ControllerSettings`]: `multistart_iterations`, `warm_max_iterations`).
@@ -121,6 +140,15 @@ pub struct SqpSettings {
     /// system, about half the time per QP along the closed loops of Section VI. Off while
     /// [`FaultInjection`] injects faults (so their count is that of the full QPs).
     pub screen_qp: bool,
+    /// Try the active-set QP first (default true; only with `screen_qp`): the screened QP with
+    /// the rows predicted active (positive multiplier, as for the augmentation) as equalities and
+    /// the other inequality rows dropped, which Clarabel solves at its initial point (one
+    /// factorization) instead of by interior-point iterations. Its solution is taken only if it
+    /// satisfies the KKT conditions of the full QP: every active row's multiplier nonnegative and
+    /// every other linearized row of the full QP satisfied. It is then the full QP's solution (a
+    /// convex QP's KKT point is its minimizer); otherwise the screened QP is tried. Along smooth
+    /// closed loops the active set changes rarely from one QP to the next.
+    pub active_set_qp: bool,
     /// Print one line per SQP iteration to stderr (cost, violation, KKT residual, step length,
     /// merit parameter). Default false.
     pub verbose: bool,
@@ -154,6 +182,7 @@ impl Default for SqpSettings {
             elastic_weight: 1e3,
             faults: FaultInjection::default(),
             screen_qp: true,
+            active_set_qp: true,
             verbose: false,
         }
     }
@@ -257,6 +286,8 @@ pub struct SqpReport {
     pub qp_iterations: usize,
     /// Elastic QPs solved.
     pub elastic_qps: usize,
+    /// Iterations whose step came from the active-set QP ([`SqpSettings::active_set_qp`]).
+    pub active_set_qps: usize,
     /// Scaled KKT residual at the returned iterate.
     pub kkt_residual: f64,
     /// Largest constraint violation at the returned iterate (multiple-shooting form).
@@ -276,6 +307,7 @@ impl SqpReport {
             iterations: 0,
             qp_iterations: 0,
             elastic_qps: 0,
+            active_set_qps: 0,
             kkt_residual: f64::INFINITY,
             max_violation,
             cost,
@@ -294,6 +326,8 @@ pub struct SqpSolver {
     eqp: Qp,
     /// The screened QP (see [`SqpSettings::screen_qp`]).
     screened: Screened,
+    /// The active-set QP (see [`SqpSettings::active_set_qp`]).
+    active_qp: ActiveSet,
     // iterate and trial point
     w: Vec<f64>,
     w_trial: Vec<f64>,
@@ -327,6 +361,9 @@ pub struct SqpSolver {
     have_z_corr: bool,
     /// Wall-clock deadline of the current step (see [`SqpSolver::set_deadline`]).
     deadline: Option<Instant>,
+    /// Whether a QP proved infeasible by a shortcut is followed by the elastic QP (see
+    /// [`SqpSolver::set_elastic_after_shortcut`]).
+    elastic_after_shortcut: bool,
 }
 
 /// Which QP gave the step.
@@ -338,6 +375,30 @@ enum QpUsed {
     Elastic,
     /// The screened QP, standing for the full one.
     Screened,
+    /// The active-set QP, standing for the full one.
+    ActiveSet,
+}
+
+/// What [`SqpSolver::check_active_set`] found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ActiveSetCheck {
+    /// The solution is a KKT point of the full QP.
+    Kkt,
+    /// Not yet: the active set was updated.
+    Update,
+    /// Not a KKT point, and no update of the active set within the screened rows helps.
+    Fail,
+}
+
+/// What a QP shortcut (the active-set or the screened QP) found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Shortcut {
+    /// Its solution solves the full QP.
+    Taken,
+    /// It does not stand for the full QP: the next QP is solved.
+    Missed,
+    /// Its rows (a subset of the full QP's) are infeasible, hence the full QP's too.
+    Infeasible,
 }
 
 /// The fault injection of [`FaultInjection::qp_failure_period`]: counts the QPs of a solve.
@@ -386,8 +447,9 @@ impl SqpSolver {
                 .for_each(|v| *v = true);
         }
         let mut screened = Screened::new(&qp, lay.n_eq, |r| input_rows[r]);
+        let mut active_qp = ActiveSet::new(&screened, lay.n_eq);
         let (mut qp, mut eqp) = (qp, eqp);
-        for q in [&mut qp, &mut eqp, &mut screened.qp] {
+        for q in [&mut qp, &mut eqp, &mut screened.qp, &mut active_qp.qp] {
             prebuild(q);
         }
         let rows = lay.rows();
@@ -426,6 +488,7 @@ impl SqpSolver {
             settings,
             slots,
             screened,
+            active_qp,
             qp,
             eqp,
             w: vec![0.0; lay.n],
@@ -447,6 +510,7 @@ impl SqpSolver {
             aug_rows: Vec::with_capacity(rows),
             mu: 0.0,
             deadline: None,
+            elastic_after_shortcut: true,
             z_shift: vec![0.0; rows],
             have_solved: false,
             z_corr: vec![0.0; rows],
@@ -540,6 +604,14 @@ impl SqpSolver {
         Ok(())
     }
 
+    /// Whether a QP that a shortcut proves infeasible is followed by the elastic QP (default
+    /// true). The controller's real-time mode turns it off: its one QP is then the shortcut, and
+    /// the step applies the certified candidate (an elastic step is a repair, not a certified
+    /// result, and near x* at N = 10 it cost 25 interior-point iterations per step).
+    pub(crate) fn set_elastic_after_shortcut(&mut self, on: bool) {
+        self.elastic_after_shortcut = on;
+    }
+
     /// Stop every solve at `deadline` (besides [`SqpSettings::time_budget`]); the controller
     /// sets it so that its budget bounds a whole step.
     pub(crate) fn set_deadline(&mut self, deadline: Option<Instant>) {
@@ -613,6 +685,7 @@ impl SqpSolver {
             iterations: 0,
             qp_iterations: 0,
             elastic_qps: 0,
+            active_set_qps: 0,
             kkt_residual: f64::INFINITY,
             max_violation: f64::INFINITY,
             cost: f64::INFINITY,
@@ -639,7 +712,7 @@ impl SqpSolver {
             // QP subproblem (the elastic QP if the normal one fails)
             self.fill_qp(exact && have_multipliers);
             report.iterations += 1;
-            let used = match self.solve_subproblem(&mut report, &mut faults) {
+            let used = match self.solve_subproblem(&mut report, &mut faults, have_multipliers) {
                 Ok(used) => used,
                 Err(status) => {
                     report.status = status;
@@ -759,11 +832,30 @@ impl SqpSolver {
         &mut self,
         report: &mut SqpReport,
         faults: &mut FaultCounter,
+        have_multipliers: bool,
     ) -> Result<QpUsed, SqpStatus> {
-        if self.settings.screen_qp && faults.period == 0 && self.screen(report) {
-            return Ok(QpUsed::Screened);
+        let shortcuts = self.settings.screen_qp && faults.period == 0;
+        let mut shortcut = Shortcut::Missed;
+        if shortcuts && self.settings.active_set_qp && have_multipliers {
+            shortcut = self.solve_active_set(report);
+            if shortcut == Shortcut::Taken {
+                report.active_set_qps += 1;
+                return Ok(QpUsed::ActiveSet);
+            }
         }
-        let outcome = if faults.next_fails() {
+        if shortcuts && shortcut == Shortcut::Missed {
+            shortcut = self.screen(report);
+            if shortcut == Shortcut::Taken {
+                return Ok(QpUsed::Screened);
+            }
+        }
+        // a QP with a subset of the rows infeasible: so is the full QP
+        if shortcut == Shortcut::Infeasible && !self.elastic_after_shortcut {
+            return Err(SqpStatus::InfeasibleSubproblem);
+        }
+        let outcome = if shortcut == Shortcut::Infeasible {
+            (QpOutcome::Infeasible, 0)
+        } else if faults.next_fails() {
             (QpOutcome::Failed, 0)
         } else {
             solve_qp(&mut self.qp)
@@ -792,22 +884,24 @@ impl SqpSolver {
     /// Solve the screened QP; true if its solution stands for the full QP's: no row predicted
     /// active is omitted, it solved, and every omitted linearized row `c_r + A_r d <= 0` holds
     /// with slack [`SCREEN_MARGIN`] at its solution.
-    fn screen(&mut self, report: &mut SqpReport) -> bool {
+    fn screen(&mut self, report: &mut SqpReport) -> Shortcut {
         if self.aug_rows.iter().any(|&r| !self.screened.kept[r]) {
-            return false;
+            return Shortcut::Missed;
         }
         self.screened.fill_from(&self.qp);
         let (outcome, iterations) = solve_qp(&mut self.screened.qp);
         report.qp_iterations += iterations;
-        if outcome != QpOutcome::Solved {
-            return false;
+        match outcome {
+            QpOutcome::Solved => {}
+            QpOutcome::Infeasible => return Shortcut::Infeasible,
+            QpOutcome::Failed => return Shortcut::Missed,
         }
         let Some(solver) = self.screened.qp.solver.as_ref() else {
-            return false;
+            return Shortcut::Missed;
         };
         let x = &solver.solution.x;
         let pat = &self.qp.a_pat;
-        (self.lay.n_eq..self.lay.rows())
+        let holds = (self.lay.n_eq..self.lay.rows())
             .filter(|&r| !self.screened.kept[r])
             .all(|r| {
                 let (s0, s1) = self.ineq_slots[r];
@@ -816,7 +910,119 @@ impl SqpSolver {
                     v += self.qp.a_slots[a] * x[pat.cols[a]];
                 }
                 v <= -SCREEN_MARGIN
-            })
+            });
+        if holds {
+            Shortcut::Taken
+        } else {
+            Shortcut::Missed
+        }
+    }
+
+    /// Solve the active-set QP with the rows predicted active by the current multipliers (above
+    /// [`ACTIVE_MULTIPLIER_REL`] of the largest, as for the augmentation); true if its solution
+    /// satisfies the KKT conditions of the full QP (every active row's multiplier `>= 0`, every
+    /// other linearized row `c_r + A_r d <= 0`), so that it is the full QP's solution, and its
+    /// own rows hold to [`ACTIVE_SET_RESIDUAL`]; otherwise the active set is updated up to
+    /// [`ACTIVE_SET_UPDATES`] times within the screened rows ([`SqpSolver::check_active_set`]).
+    /// Missed without trying if a row predicted active is not one of the screened QP's.
+    fn solve_active_set(&mut self, report: &mut SqpReport) -> Shortcut {
+        let zmax = self.z[self.lay.n_eq..]
+            .iter()
+            .fold(1.0_f64, |m, v| m.max(*v));
+        let threshold = ACTIVE_MULTIPLIER_REL * zmax;
+        if (self.lay.n_eq..self.lay.rows()).any(|r| self.z[r] > threshold && !self.screened.kept[r])
+        {
+            return Shortcut::Missed;
+        }
+        for (i, &r) in self.screened.rows.iter().enumerate() {
+            self.active_qp.active[i] = r >= self.lay.n_eq && self.z[r] > threshold;
+        }
+        let mut outcome = self.solve_active_set_qp(report);
+        if outcome == QpOutcome::Infeasible && self.active_qp.active.iter().any(|&a| a) {
+            // infeasible with the predicted active rows: try the equality rows alone, whose
+            // infeasibility is the full QP's
+            self.active_qp.active.iter_mut().for_each(|a| *a = false);
+            outcome = self.solve_active_set_qp(report);
+        }
+        for update in 0..=ACTIVE_SET_UPDATES {
+            match outcome {
+                QpOutcome::Solved => {}
+                QpOutcome::Infeasible if update == 0 => return Shortcut::Infeasible,
+                _ => return Shortcut::Missed,
+            }
+            match self.check_active_set() {
+                ActiveSetCheck::Kkt => return Shortcut::Taken,
+                ActiveSetCheck::Update if update < ACTIVE_SET_UPDATES => {
+                    outcome = self.solve_active_set_qp(report);
+                }
+                _ => return Shortcut::Missed,
+            }
+        }
+        Shortcut::Missed
+    }
+
+    /// Fill and solve the active-set QP with the current active set.
+    fn solve_active_set_qp(&mut self, report: &mut SqpReport) -> QpOutcome {
+        self.active_qp.fill_from(&self.qp, &self.screened);
+        let (outcome, iterations) = solve_qp(&mut self.active_qp.qp);
+        report.qp_iterations += iterations;
+        outcome
+    }
+
+    /// Check the solved active-set QP's solution against the KKT conditions of the full QP (see
+    /// [`SqpSolver::solve_active_set`]). If they fail only by the sign of active multipliers or
+    /// by violated screened rows, the active set is updated as a primal-dual active-set method
+    /// does (rows with a negative multiplier leave, violated rows enter) and `Update` returned;
+    /// a violated omitted row, an inaccurate solve or an unchanged set give `Fail`. Uses `ad`
+    /// as scratch.
+    fn check_active_set(&mut self) -> ActiveSetCheck {
+        let Some(solver) = self.active_qp.qp.solver.as_ref() else {
+            return ActiveSetCheck::Fail;
+        };
+        let (x, z) = (&solver.solution.x, &solver.solution.z);
+        // c + A d of every row of the full QP
+        let pat = &self.qp.a_pat;
+        let rows = self.lay.rows();
+        self.ad[..rows].copy_from_slice(&self.cons[..rows]);
+        for (s, &v) in self.qp.a_slots.iter().enumerate() {
+            if pat.rows[s] < rows {
+                self.ad[pat.rows[s]] += v * x[pat.cols[s]];
+            }
+        }
+        let n_eq = self.lay.n_eq;
+        let mut kkt = true;
+        let mut changed = false;
+        for (i, &r) in self.screened.rows.iter().enumerate() {
+            let active = self.active_qp.active[i];
+            if i < n_eq || active {
+                if self.ad[r].abs() > ACTIVE_SET_RESIDUAL {
+                    return ActiveSetCheck::Fail;
+                }
+                if active && z[i] < 0.0 {
+                    // a negative multiplier: the row leaves the active set
+                    kkt = false;
+                    changed = true;
+                    self.active_qp.active[i] = false;
+                }
+                // checked here, not below
+                self.ad[r] = f64::NEG_INFINITY;
+            } else if self.ad[r] > 0.0 {
+                // a violated screened row enters the active set
+                kkt = false;
+                changed = true;
+                self.active_qp.active[i] = true;
+                self.ad[r] = f64::NEG_INFINITY;
+            }
+        }
+        // every other row (the omitted ones, and the screened ones checked above) holds
+        if self.ad[n_eq..rows].iter().any(|&v| v > 0.0) {
+            return ActiveSetCheck::Fail;
+        }
+        match (kkt, changed) {
+            (true, _) => ActiveSetCheck::Kkt,
+            (false, true) => ActiveSetCheck::Update,
+            (false, false) => ActiveSetCheck::Fail,
+        }
     }
 
     /// Copy the step and the multipliers of the solved QP (those of omitted rows are zero for
@@ -829,6 +1035,7 @@ impl SqpSolver {
             QpUsed::Normal => &self.qp,
             QpUsed::Elastic => &self.eqp,
             QpUsed::Screened => &self.screened.qp,
+            QpUsed::ActiveSet => &self.active_qp.qp,
         };
         let zmax = match qp.solver.as_ref() {
             Some(solver) => {
@@ -838,6 +1045,16 @@ impl SqpSolver {
                     self.z.iter_mut().for_each(|v| *v = 0.0);
                     for (i, &r) in self.screened.rows.iter().enumerate() {
                         self.z[r] = sol.z[i];
+                    }
+                    sol.z.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+                } else if used == QpUsed::ActiveSet {
+                    // the multipliers of the rows outside the active set are zero
+                    self.z.iter_mut().for_each(|v| *v = 0.0);
+                    let active = &self.active_qp.active;
+                    for (i, &r) in self.screened.rows.iter().enumerate() {
+                        if i < self.lay.n_eq || active[i] {
+                            self.z[r] = sol.z[i];
+                        }
                     }
                     sol.z.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
                 } else {
@@ -923,3 +1140,6 @@ impl SqpSolver {
         self.states[m] = self.lay.state(&self.w, m);
     }
 }
+
+#[cfg(test)]
+mod tests;

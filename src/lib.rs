@@ -9,6 +9,10 @@
 //! keeps every applied input admissible (the value decrease (25) is guaranteed at nominal steps
 //! when `beta >= q/r`, Lemma 5, and is checked along every simulated loop otherwise).
 //!
+//! Beyond the paper, [`Navigator`] parks the robot in a room with static obstacles by
+//! composing tailored controllers over overlapping convex cells of the free space ([`Map`],
+//! [`Cover`]; cargo feature `navigation`, on by default).
+//!
 //! Variables of one step are ordered `(x1, x2, x3, u1, u2)`: position (m), heading (rad, from the
 //! x1 axis), forward speed (m/s), turn rate (rad/s).
 //!
@@ -48,6 +52,8 @@ mod cost;
 mod error;
 mod maneuver;
 mod model;
+#[cfg(feature = "navigation")]
+mod navigation;
 mod ocp;
 mod sets;
 mod simulation;
@@ -67,6 +73,12 @@ pub use cost::{CostEval, StageCost, StageKind};
 pub use error::{Error, Result};
 pub use maneuver::{guess_24, maneuvers, Direction, Maneuver, Split, TERMINAL_TOL};
 pub use model::{xi, Discretization, Input, Robot, State, MAX_ROBOT_RATE, MIN_ROBOT_RATE};
+#[cfg(feature = "navigation")]
+pub use navigation::{
+    simulate_navigator, simulate_navigator_with, Cell, CellKind, Cover, Map, NavigationLoop,
+    Navigator, NavigatorReport, NavigatorSettings, NavigatorSpec, Overlap, Route, MAX_OBSTACLES,
+    VERTEX_TOL,
+};
 pub use ocp::{Ocp, OcpSpec, SequenceEval, MAX_HORIZON, MAX_STAGE_COST, MAX_TARGET_HEADING};
 pub use sets::{
     aux_point, HeadingSet, InputSet, TurnRateSet, Workspace, MAX_COORDINATE, MAX_SIDES, SET_TOL,

@@ -83,6 +83,9 @@ DELEGATED: dict[tuple[str, ...], Delegated] = {
         "tmpc_studies.animate",
         "animated GIF/MP4 of closed loops with their plans (tmpc_studies.animate)",
     ),
+    ("rooms",): Delegated(
+        "tmpc_studies.rooms", "parking among static obstacles in three maps (tmpc_studies.rooms)"
+    ),
 }
 
 

@@ -55,3 +55,20 @@ def test_quick_start_names_every_test_dependency() -> None:
     flat = " ".join(para.split())
     for pkg in packages:
         assert f"`{pkg}`" in flat, f"the quick start does not name {pkg}"
+
+
+def test_obstacle_example_parks_the_robot() -> None:
+    section = README.index("## Parking among static obstacles")
+    code, _, _ = _fence(README, "python", section)
+    check = (
+        "\nimport numpy as _np\n"
+        "err = _np.abs(loop.x[-1] - _np.array([4.4, 3.5, 0.0])).max()\n"
+        "assert err < 1e-3, err\n"
+        "assert len(loop.switch_steps) >= 1, loop.switch_steps\n"
+        "print('parked', err)\n"
+    )
+    r = subprocess.run(
+        [sys.executable, "-c", code + check], capture_output=True, text=True, timeout=300, cwd=ROOT
+    )
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.startswith("parked"), r.stdout

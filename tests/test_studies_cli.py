@@ -24,6 +24,7 @@ COMMANDS = [
     ["bench", "peers"],
     ["bench", "multistart"],
     ["bench", "overhead"],
+    ["rooms"],
 ]
 MARKUP = re.compile(r":(meth|func|class|mod|attr|data):|``")
 

@@ -408,24 +408,33 @@ def plot_rooms(results: dict[str, dict[str, Any]], path: Path) -> None:
     fig.savefig(path, dpi=150)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def main(argv: Sequence[str] | None = None, prog: str = "python -m tmpc_studies rooms") -> int:
     """``python -m tmpc_studies rooms [--quick] [--starts N] [--horizon N] [--seed S] --out
     DIR``: run the study and print its table; exit 0 when every run parked without a
     collision, 1 otherwise."""
-    p = argparse.ArgumentParser(
-        prog="python -m tmpc_studies rooms",
-        description="Parking among static obstacles: random starts in three maps; writes "
+    from . import cliutil
+
+    p = cliutil.parser(
+        prog,
+        "Parking among static obstacles: random starts in three maps; writes "
         "DIR/rooms.json and DIR/rooms.png.",
     )
-    p.add_argument("--out", type=Path, default=Path("out/rooms"), metavar="DIR")
+    p.add_argument(
+        "--out", type=Path, default=Path("out/rooms"), metavar="DIR", help="output directory"
+    )
     p.add_argument("--quick", action="store_true", help="8 starts per map")
-    p.add_argument("--starts", type=int, default=340, help="starts per map (default 340)")
-    p.add_argument("--horizon", type=int, default=1, help="prediction horizon N (default 1)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--quiet", action="store_true")
-    ns = p.parse_args(argv)
-    if ns.starts < 1 or ns.horizon < 1:
-        p.error("--starts and --horizon must be >= 1")
+    p.add_argument(
+        "--starts", type=cliutil.positive_int, default=340, help="starts per map"
+    )
+    p.add_argument(
+        "--horizon", type=cliutil.positive_int, default=1, help="prediction horizon N"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the starts")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    try:
+        ns = p.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2)
+        return exc.code if isinstance(exc.code, int) else 2
     summary = run(ns.out, starts=ns.starts, horizon=ns.horizon, seed=ns.seed, quick=ns.quick,
                   progress=not ns.quiet)  # fmt: skip
     print(format_table(summary))

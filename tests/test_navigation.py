@@ -153,3 +153,37 @@ def test_ctrl_c_interrupts_a_long_navigation() -> None:
     assert r.returncode == 0, r.stderr
     assert lines[0].startswith("interrupted") and float(lines[0].split()[1]) < 5.0, r.stdout
     assert lines[1] == "usable"
+
+
+def test_navigation_results_pickle_and_copy() -> None:
+    import copy
+    import pickle
+
+    import numpy as np
+    import tmpc
+
+    room = [(0, 0), (5, 0), (5, 4), (0, 4)]
+    obstacles = [[(1, 1), (1.6, 1), (1.6, 1.6), (1, 1.6)]]
+    nav = tmpc.Navigator(
+        tmpc.Robot(0.1, 0.1, 5.0, radius=0.1), tmpc.Map(room, obstacles), (4.4, 3.5, 0.0),
+        dt=0.5, horizon=1, eta=0.75, Q=np.diag([1, 1, 0.2]), R=np.diag([1.5, 0.5]), beta=10.0,
+    )
+    loop = tmpc.simulate(nav, [0.5, 0.5, 0.0], 80)
+    info = nav.last_step
+    assert info is not None
+    for proto in range(pickle.HIGHEST_PROTOCOL + 1):
+        lp = pickle.loads(pickle.dumps(loop, protocol=proto))
+        assert np.array_equal(lp.x, loop.x) and np.array_equal(lp.u, loop.u)
+        assert lp.phase == loop.phase and lp.switch_steps == loop.switch_steps
+        assert np.array_equal(lp.switch_time, loop.switch_time)
+        assert np.array_equal(lp.goals, loop.goals) and lp.route_cells == loop.route_cells
+        assert lp.plan_time == loop.plan_time and lp.route_length == loop.route_length
+        assert not lp.goals.flags.writeable and not lp.switch_time.flags.writeable
+        ip = pickle.loads(pickle.dumps(info, protocol=proto))
+        assert (ip.phase, ip.phases, ip.switched) == (info.phase, info.phases, info.switched)
+        assert (ip.switch_time, ip.plan_time, ip.total_time) == (
+            info.switch_time, info.plan_time, info.total_time,
+        )
+        assert np.array_equal(ip.u, info.u)
+    assert np.array_equal(copy.deepcopy(loop).x, loop.x)
+    assert copy.copy(info).phase == info.phase

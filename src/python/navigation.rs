@@ -115,7 +115,7 @@ fn points_array<'py>(py: Python<'py>, pts: &[Vector2<f64>]) -> Bound<'py, PyArra
     rows_to_array(py, pts.iter().map(|p| [p[0], p[1]]))
 }
 
-/// What the last :meth:`Navigator.step` did (immutable; pickles as a dict of its fields).
+/// What the last :meth:`Navigator.step` did (immutable; pickles and copies).
 #[pyclass(module = "tmpc._core", name = "NavigatorStepInfo", frozen, get_all)]
 pub struct PyNavigatorStepInfo {
     /// The phase controller's :class:`StepInfo` (its ``solve_time`` includes a switch's cold
@@ -163,9 +163,36 @@ impl PyNavigatorStepInfo {
             self.phase, self.phases, self.switched, self.total_time
         )
     }
+
+    /// Pickle support: rebuilt by :meth:`_from_state` from a dict of the fields.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
+        let d = PyDict::new(py);
+        d.set_item("step", self.step.bind(py))?;
+        d.set_item("phase", self.phase)?;
+        d.set_item("phases", self.phases)?;
+        d.set_item("switched", self.switched)?;
+        d.set_item("switch_time", self.switch_time)?;
+        d.set_item("plan_time", self.plan_time)?;
+        d.set_item("total_time", self.total_time)?;
+        reduced::<Self>(py, d)
+    }
+
+    /// Rebuild from the state of :meth:`__reduce__` (used by pickle and copy).
+    #[classmethod]
+    fn _from_state(_cls: &Bound<'_, PyType>, state: &Bound<'_, PyDict>) -> PyResult<Self> {
+        Ok(Self {
+            step: field(state, "step")?.extract()?,
+            phase: field(state, "phase")?.extract()?,
+            phases: field(state, "phases")?.extract()?,
+            switched: field(state, "switched")?.extract()?,
+            switch_time: field(state, "switch_time")?.extract()?,
+            plan_time: field(state, "plan_time")?.extract()?,
+            total_time: field(state, "total_time")?.extract()?,
+        })
+    }
 }
 
-/// Result of :func:`simulate` of a :class:`Navigator` (immutable).
+/// Result of :func:`simulate` of a :class:`Navigator` (immutable; pickles and copies).
 #[pyclass(module = "tmpc._core", name = "NavigationLoop", frozen, get_all)]
 pub struct PyNavigationLoop {
     /// The closed loop (values, stage costs and the dense check ``max_violation`` of the active
@@ -228,6 +255,38 @@ impl PyNavigationLoop {
             self.route_cells.len(),
             self.switch_steps.len()
         )
+    }
+
+    /// Pickle support: rebuilt by :meth:`_from_state` from a dict of the fields.
+    fn __reduce__<'py>(&self, py: Python<'py>) -> PyResult<Reduced<'py>> {
+        let d = PyDict::new(py);
+        d.set_item("closed_loop", self.closed_loop.bind(py))?;
+        d.set_item("phase", &self.phase)?;
+        d.set_item("switch_steps", &self.switch_steps)?;
+        d.set_item("switch_time", self.switch_time.bind(py))?;
+        d.set_item("plan_time", self.plan_time)?;
+        d.set_item("route_cells", &self.route_cells)?;
+        d.set_item("goals", self.goals.bind(py))?;
+        d.set_item("route_length", self.route_length)?;
+        reduced::<Self>(py, d)
+    }
+
+    /// Rebuild from the state of :meth:`__reduce__` (used by pickle and copy).
+    #[classmethod]
+    fn _from_state(cls: &Bound<'_, PyType>, state: &Bound<'_, PyDict>) -> PyResult<Self> {
+        let py = cls.py();
+        let switch_time: Vec<f64> = field(state, "switch_time")?.extract()?;
+        let goals: Vec<[f64; 2]> = field(state, "goals")?.extract()?;
+        Ok(Self {
+            closed_loop: field(state, "closed_loop")?.extract()?,
+            phase: field(state, "phase")?.extract()?,
+            switch_steps: field(state, "switch_steps")?.extract()?,
+            switch_time: read_only(vector_array(py, &switch_time)).unbind(),
+            plan_time: field(state, "plan_time")?.extract()?,
+            route_cells: field(state, "route_cells")?.extract()?,
+            goals: read_only(rows_to_array(py, goals.into_iter())).unbind(),
+            route_length: field(state, "route_length")?.extract()?,
+        })
     }
 }
 

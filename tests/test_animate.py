@@ -143,7 +143,7 @@ def test_a_closed_loop_without_plans_shows_its_first_prediction(tmp_path: Path) 
 # --- against the real extension -----------------------------------------------------------------
 
 
-def test_plans_along_a_loop_are_the_optimal_plans() -> None:
+def test_plans_along_a_loop_are_the_controllers_plans() -> None:
     import tmpc
 
     ctrl = paper.controller(1)
@@ -151,15 +151,32 @@ def test_plans_along_a_loop_are_the_optimal_plans() -> None:
     plans, mismatch = A.plans_along(ctrl, cl.x, cl.u)
     assert plans.shape == (7, 1 + 5, 3) and mismatch.shape == (6,)
     x = np.asarray(cl.x)
-    # every plan starts at its closed-loop state (heading up to 2 pi j, Remark 3) ...
-    np.testing.assert_allclose(plans[:, 0, :2], x[:, :2], atol=1e-12)
-    np.testing.assert_allclose(np.cos(plans[:, 0, 2]), np.cos(x[:, 2]), atol=1e-12)
-    # ... ends at x* (terminal equality) and begins with the input the loop applied
+    # every plan starts at its closed-loop state ...
+    np.testing.assert_allclose(plans[:, 0, :], x, atol=1e-12)
+    # ... ends at x* (terminal equality) and begins with the input the loop applied, exactly
+    # (the replay is the same computation)
     np.testing.assert_allclose(plans[:, -1, :2], np.tile(paper.TARGET[:2], (7, 1)), atol=1e-6)
-    assert np.all(mismatch < 1e-3), mismatch
-    # and is the cold solve's plan, recomputed independently
-    sol = paper.controller(1).solve(x[3])
-    np.testing.assert_allclose(plans[3], sol.x, atol=1e-12)
+    assert np.all(mismatch == 0.0), mismatch
+    # the plan at k = 0 is the loop's own prediction
+    np.testing.assert_array_equal(plans[0], np.asarray(cl.predicted_x))
+    # and the plans are rollouts of their inputs with the exact model (6), independently
+    c2 = paper.controller(1)
+    for xk in x[:4]:
+        c2.step(xk)
+        pu, px = c2.plan
+        roll = [np.asarray(xk, dtype=float)]
+        for uk in pu:
+            roll.append(np.asarray(tmpc.discretize(roll[-1], uk, 0.5)))
+        np.testing.assert_allclose(np.asarray(roll), px, atol=1e-9)
+
+
+def test_controller_plan_is_none_without_a_step() -> None:
+    ctrl = paper.controller(1)
+    assert ctrl.plan is None
+    ctrl.step(paper.INITIAL_STATES[0])
+    assert ctrl.plan is not None
+    ctrl.reset()
+    assert ctrl.plan is None
 
 
 def test_animate_command_writes_the_gif(tmp_path: Path) -> None:

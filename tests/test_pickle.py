@@ -198,8 +198,8 @@ def test_controller_round_trips_with_its_settings() -> None:
     )  # fmt: skip
     c.step([0.3, 0.1, 0.0])
     for c2 in round_trips(c):
-        assert_same(c, c2, skip=("last_step",))
-        assert c2.last_step is None  # the warm start does not travel
+        assert_same(c, c2, skip=("last_step", "plan"))
+        assert c2.last_step is None and c2.plan is None  # the warm start does not travel
         assert c2.constants() == c.constants()
         assert repr(c2) == repr(c)
 

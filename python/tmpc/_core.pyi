@@ -364,6 +364,11 @@ class Controller:
         """Largest constraint violation accepted for an applied sequence."""
     @property
     def last_step(self) -> StepInfo | None: ...
+    @property
+    def plan(self) -> tuple[_Array, _Array] | None:
+        """The plan applied at the last :meth:`step`: inputs (N+4, 2) and predicted states
+        (N+5, 3) in the caller's heading frame; None before the first step, after :meth:`reset`
+        or after a failed step."""
     def solve(self, x0: npt.ArrayLike) -> Solution:
         """Cold multistart solve of OCP (18) from ``x0``; releases the GIL."""
     def step(self, x: npt.ArrayLike) -> _Array:

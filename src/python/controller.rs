@@ -182,6 +182,9 @@ pub(super) fn parse_hessian(h: &str) -> PyResult<HessianMode> {
         })
 }
 
+/// The inputs and states of a plan, as arrays.
+type PlanArrays<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+
 #[pymethods]
 impl PyController {
     #[new]
@@ -517,6 +520,29 @@ impl PyController {
     fn last_step(&self, py: Python<'_>) -> PyResult<Option<PyStepInfo>> {
         let rep = py.detach(|| self.with_inner(|c| Ok(c.last_step().copied())))?;
         Ok(rep.map(|r| PyStepInfo::new(py, &r)))
+    }
+
+    /// The plan applied at the last :meth:`step`: its ``N + 4`` inputs, shape (N+4, 2), and the
+    /// ``N + 5`` states it predicts from the measured state, shape (N+5, 3), in the caller's
+    /// heading frame (the heading shift of Remark 3 undone); None before the first step, after
+    /// :meth:`reset` or after a failed step. New arrays on every access.
+    #[getter]
+    fn plan<'py>(&self, py: Python<'py>) -> PyResult<Option<PlanArrays<'py>>> {
+        let plan = py.detach(|| {
+            self.with_inner(|c| {
+                Ok(c.last_step().and_then(|r| {
+                    let shift = r.heading_shift;
+                    c.plan().map(|(u, x)| {
+                        let xs: Vec<State> = x
+                            .iter()
+                            .map(|p| State::new(p[0], p[1], p[2] + shift))
+                            .collect();
+                        (u.to_vec(), xs)
+                    })
+                }))
+            })
+        })?;
+        Ok(plan.map(|(u, x)| (inputs_array(py, &u), states_array(py, &x))))
     }
 
     /// Forget the warm start: the next :meth:`step` solves cold.

@@ -12,14 +12,12 @@ star), for every loop the path driven so far (solid), the robot at ``x_k`` (a tr
 along the heading; a circle of the footprint radius when the robot has one, ``radius > 0``), and
 the plan at step ``k`` (dashed, a dot per predicted state ``x_{k|k} ... x_{k+N+4|k}``).
 
-**The plan at step k.** :class:`tmpc.ClosedLoop` keeps only the prediction at ``k = 0``
-(``predicted_x``, shape ``(N + 5, 3)``) and the controller does not expose the plan of a warm
-step, so :func:`plans_along` solves OCP (18) cold (``Controller.solve``, the multistart) from
-every closed-loop state ``x_k``. That is the optimal plan from ``x_k``; where the warm step
-applied the same local minimum, its first input is the applied ``u_k``. The largest difference
-``max |u_{0|k} - u_k|`` is returned (and reported by ``paper --animate``: below 1e-4 along the
-Section VI loops, where the cold solve and the warm SQP stop at the same minimum within the SQP
-tolerances). A loop given without ``plans`` shows its ``predicted_x`` at ``k = 0`` only.
+**The plan at step k.** :func:`plans_along` replays the loop on a copy of the controller and
+reads :attr:`tmpc.Controller.plan` after every step: the plan the controller applied at ``x_k``
+(an SQP result or its certified candidate), whose first input is the applied ``u_k`` (the
+largest difference is returned and reported by ``paper --animate``: 0 for loops of
+:func:`tmpc.simulate`). A loop given without ``plans`` shows its ``predicted_x`` at ``k = 0``
+only.
 
 Writers: GIF by matplotlib's :class:`~matplotlib.animation.PillowWriter` (Pillow is a dependency
 of matplotlib), MP4 by :class:`~matplotlib.animation.FFMpegWriter` only if ``ffmpeg`` is
@@ -68,13 +66,18 @@ def footprint_radius(robot: Any) -> float:
 
 
 def plans_along(ctrl: Any, x: Any, u: Any = None) -> tuple[np.ndarray, np.ndarray]:
-    """The optimal plan of OCP (18) from every closed-loop state, by cold solves.
+    """The controller's own plan at every closed-loop state.
+
+    The loop is replayed on a copy of ``ctrl`` (``copy.copy``: the same arguments and settings,
+    a cold warm start; ``ctrl`` itself is left alone): :meth:`step` at ``x_0, x_1, ...`` and
+    :attr:`Controller.plan` after each step, the plan the controller applied there (an SQP
+    result or its certified candidate). For a loop of :func:`tmpc.simulate` the replay is the
+    same computation, so the first input of every plan is the applied ``u_k``.
 
     Parameters
     ----------
     ctrl : tmpc.Controller
-        The controller of the loop (only :meth:`solve` is called, which leaves the warm start
-        of :meth:`step` alone).
+        The controller of the loop.
     x : array of shape (K + 1, 3)
         Closed-loop states ``x_0 ... x_K``.
     u : array of shape (K, 2), optional
@@ -83,23 +86,30 @@ def plans_along(ctrl: Any, x: Any, u: Any = None) -> tuple[np.ndarray, np.ndarra
     Returns
     -------
     plans : ndarray of shape (K + 1, N + 5, 3)
-        ``plans[k]`` = the states of the solution from ``x_k``; NaN where the solve raised.
+        ``plans[k]`` = the states predicted at step ``k``; NaN from a step that raised on.
     mismatch : ndarray of shape (K,)
-        ``max |u_{0|k} - u_k|`` (empty if ``u`` is None; NaN where the solve raised).
+        ``max |u_{0|k} - u_k|`` (empty if ``u`` is None; NaN where no plan).
     """
+    import copy
+
     xs = np.asarray(x, dtype=float).reshape(-1, 3)
     m = int(ctrl.horizon) + 5
     plans = np.full((xs.shape[0], m, 3), np.nan)
     us = None if u is None else np.asarray(u, dtype=float).reshape(-1, 2)
     mismatch = np.full(0 if us is None else us.shape[0], np.nan)
+    replay = copy.copy(ctrl)
+    replay.reset()
     for k, xk in enumerate(xs):
         try:
-            sol = ctrl.solve(xk)
+            uk = np.asarray(replay.step(xk), dtype=float)
         except (ValueError, RuntimeError):  # tmpc.TmpcError / tmpc.SolverError
-            continue
-        plans[k] = np.asarray(sol.x, dtype=float)
+            break
+        plan = replay.plan
+        if plan is None:
+            break
+        plans[k] = np.asarray(plan[1], dtype=float)
         if us is not None and k < us.shape[0]:
-            mismatch[k] = float(np.max(np.abs(np.asarray(sol.u)[0] - us[k])))
+            mismatch[k] = float(np.max(np.abs(uk - us[k])))
     return plans, mismatch
 
 

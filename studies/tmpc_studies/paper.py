@@ -795,9 +795,8 @@ def run(
         Print the result table to stdout.
     animate : bool, default False
         Also write ``paper.gif`` (:func:`tmpc_studies.animate.animate`): the closed loops
-        side by side per horizon, with the plan at every step (a cold solve of OCP (18)
-        from every closed-loop state, :func:`tmpc_studies.animate.plans_along`; about
-        20 s on the 2-core machine).
+        side by side per horizon, with the controller's plan at every step
+        (:func:`tmpc_studies.animate.plans_along`).
 
     Returns
     -------

@@ -183,3 +183,46 @@ fn nearly_consistent_linearization_is_not_declared_infeasible() {
         without.1
     );
 }
+
+#[test]
+fn a_slow_screened_qp_gives_way_to_the_full_qp() {
+    // under Gaussian state noise of 1e-2 (the seeded source of examples/warm_step_stats.rs) a
+    // screened QP (a shortcut) ran to Clarabel's cap of 200 iterations before the full QP was
+    // solved (210 interior-point iterations in one warm step at N = 5); it is dropped after 50
+    let mut seed: u64 = 0x5eed;
+    let mut normal = move || {
+        let mut next = || {
+            seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = seed;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            (((z ^ (z >> 31)) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let (a, b) = (next(), next());
+        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+    };
+    let sigma = 1e-2;
+    let mut ctrl = Controller::new(OcpSpec::paper(5), ControllerSettings::default()).unwrap();
+    let mut most = 0;
+    for _ in 0..5 {
+        for x0 in paper_starts() {
+            ctrl.reset();
+            let mut x = x0;
+            for k in 0..60 {
+                let r = ctrl.step_report(&x).unwrap();
+                if k > 0 {
+                    most = most.max(r.sqp.qp_iterations);
+                }
+                x = ctrl.ocp().model().f(&x, &r.input);
+                x += State::new(sigma * normal(), sigma * normal(), sigma * normal());
+                let p = ctrl.ocp().workspace().nearest_point(&x.xy());
+                x[0] = p[0];
+                x[1] = p[1];
+            }
+        }
+    }
+    assert!(
+        most < 200,
+        "a warm step took {most} interior-point iterations"
+    );
+}

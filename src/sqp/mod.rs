@@ -88,6 +88,13 @@ pub(crate) const ACTIVE_MULTIPLIER_REL: f64 = 1e-6;
 /// at the solution of the screened QP for it to stand for the full QP.
 pub const SCREEN_MARGIN: f64 = 1e-6;
 
+/// Clarabel iteration cap of the screened QP (at most [`SqpSettings::qp_max_iterations`]). The
+/// screened QP is a shortcut: one that has not converged by then is dropped for the full QP.
+/// Along the Section VI loops it converges in 7-15 iterations; under state noise of 1e-2 some
+/// screened QPs ran to the full cap of 200 before the full QP (a 16 ms warm step at N = 5, 2.7
+/// ms with this cap, the same results).
+pub(crate) const SCREENED_MAX_ITERATIONS: u32 = 50;
+
 /// How many times the active-set QP's active set is updated (rows with negative multipliers
 /// out, violated rows in) before the screened QP is solved instead. Each update is one more
 /// Clarabel solve at its initial point (one factorization).
@@ -448,6 +455,8 @@ impl SqpSolver {
                 .for_each(|v| *v = true);
         }
         let mut screened = Screened::new(&qp, lay.n_eq, |r| input_rows[r]);
+        // a shortcut: if it needs many interior-point iterations, the full QP is solved instead
+        screened.qp.settings.max_iter = screened.qp.settings.max_iter.min(SCREENED_MAX_ITERATIONS);
         let mut active_qp = ActiveSet::new(&screened, lay.n_eq);
         let (mut qp, mut eqp) = (qp, eqp);
         for q in [&mut qp, &mut eqp, &mut screened.qp, &mut active_qp.qp] {

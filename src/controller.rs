@@ -1042,11 +1042,9 @@ impl Controller {
             let mut b = std::mem::take(&mut self.base_u);
             self.shift_plan_into(&mut b);
             self.base_u = b;
-            let model = *self.ocp.model();
-            self.base_x[0] = *pred;
-            for k in 0..self.base_u.len() {
-                self.base_x[k + 1] = model.f(&self.base_x[k], &self.base_u[k]);
-            }
+            self.ocp
+                .model()
+                .rollout_into(pred, &self.base_u, &mut self.base_x);
         }
         let predict = self.settings.warm_start_prediction && self.have_corr;
         self.guess_u.copy_from_slice(&self.base_u);
@@ -1117,11 +1115,9 @@ impl Controller {
             // states start from the predicted state, and the plan the next step shifts already
             // carries the disturbance's effect, which the correction must not add again
             if !nominal {
-                let model = *self.ocp.model();
-                self.guess_x[0] = *xs;
-                for k in 0..self.base_u.len() {
-                    self.guess_x[k + 1] = model.f(&self.guess_x[k], &self.base_u[k]);
-                }
+                self.ocp
+                    .model()
+                    .rollout_into(xs, &self.base_u, &mut self.guess_x);
             }
             let reference = if nominal { &self.base_x } else { &self.guess_x };
             for ((c, s), x) in self.corr_x.iter_mut().zip(states).zip(reference) {

@@ -341,13 +341,17 @@ impl Discretization {
 
     /// Simulate a sequence of inputs from `x0`; returns `inputs.len() + 1` states.
     pub fn rollout(&self, x0: &State, inputs: &[Input]) -> Vec<State> {
-        let mut xs = Vec::with_capacity(inputs.len() + 1);
-        xs.push(*x0);
-        for u in inputs {
-            let next = self.f(xs.last().expect("non-empty"), u);
-            xs.push(next);
-        }
+        let mut xs = vec![*x0; inputs.len() + 1];
+        self.rollout_into(x0, inputs, &mut xs);
         xs
+    }
+
+    /// [`Discretization::rollout`] into `out` (length `inputs.len() + 1`), without allocating.
+    pub(crate) fn rollout_into(&self, x0: &State, inputs: &[Input], out: &mut [State]) {
+        out[0] = *x0;
+        for (k, u) in inputs.iter().enumerate() {
+            out[k + 1] = self.f(&out[k], u);
+        }
     }
 }
 

@@ -88,6 +88,38 @@ pub(super) const UNOWNED_LOCK_PATIENCE: Duration = Duration::from_secs(1);
 /// How often a long simulation checks for Ctrl-C (and other signals) [wall time].
 pub(super) const SIGNAL_CHECK_PERIOD: Duration = Duration::from_millis(20);
 
+/// The signal check of a loop that runs without the GIL (`simulate`): at most every
+/// [`SIGNAL_CHECK_PERIOD`] it takes the GIL and runs the signal handlers; the exception one
+/// raised (KeyboardInterrupt for Ctrl-C) is kept in `signalled` and stops the loop.
+pub(super) struct SignalCheck {
+    last: Instant,
+    pub(super) signalled: Option<PyErr>,
+}
+
+impl SignalCheck {
+    pub(super) fn new() -> Self {
+        Self {
+            last: Instant::now(),
+            signalled: None,
+        }
+    }
+
+    /// Whether the loop must stop (a signal handler raised).
+    pub(super) fn interrupted(&mut self) -> bool {
+        if self.last.elapsed() < SIGNAL_CHECK_PERIOD {
+            return false;
+        }
+        self.last = Instant::now();
+        match Python::attach(|py| py.check_signals()) {
+            Ok(()) => false,
+            Err(e) => {
+                self.signalled = Some(e);
+                true
+            }
+        }
+    }
+}
+
 pub(super) fn reentrant_error() -> PyErr {
     SolverError::new_err(
         "the controller is already in use by this thread: a signal handler called it during \

@@ -39,24 +39,10 @@ pub(super) fn simulate(
         ))
     })?;
     let c = ctrl.get();
-    // the exception a signal handler raised (KeyboardInterrupt for Ctrl-C)
-    let mut signalled: Option<PyErr> = None;
+    let mut check = SignalCheck::new();
     let out = py.detach(|| -> PyResult<_> {
         let mut guard = c.lock()?;
-        let mut last_check = Instant::now();
-        let mut interrupt = |_k: usize| -> bool {
-            if last_check.elapsed() < SIGNAL_CHECK_PERIOD {
-                return false;
-            }
-            last_check = Instant::now();
-            match Python::attach(|py| py.check_signals()) {
-                Ok(()) => false,
-                Err(e) => {
-                    signalled = Some(e);
-                    true
-                }
-            }
-        };
+        let mut interrupt = |_k: usize| check.interrupted();
         let r = catch_unwind(AssertUnwindSafe(|| {
             crate::simulate_with(&mut guard, &x0, steps, &mut interrupt)
         }));
@@ -72,7 +58,7 @@ pub(super) fn simulate(
             .into_any()
             .unbind()),
         Ok(Err(e)) => {
-            let err = match (e.error, signalled) {
+            let err = match (e.error, check.signalled) {
                 (Error::Interrupted, Some(sig)) => sig,
                 (other, _) => to_py_err(other),
             };

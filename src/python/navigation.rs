@@ -321,26 +321,12 @@ impl PyNavigator {
         x0: &State,
         steps: usize,
     ) -> PyResult<PyNavigationLoop> {
-        // the exception a signal handler raised (KeyboardInterrupt for Ctrl-C)
-        let mut signalled: Option<PyErr> = None;
+        let mut check = SignalCheck::new();
         let out = py.detach(|| {
-            let mut last_check = Instant::now();
-            let mut interrupt = |_k: usize| -> bool {
-                if last_check.elapsed() < SIGNAL_CHECK_PERIOD {
-                    return false;
-                }
-                last_check = Instant::now();
-                match Python::attach(|py| py.check_signals()) {
-                    Ok(()) => false,
-                    Err(e) => {
-                        signalled = Some(e);
-                        true
-                    }
-                }
-            };
+            let mut interrupt = |_k: usize| check.interrupted();
             self.with_inner(|n| simulate_navigator_with(n, x0, steps, &mut interrupt))
         });
-        match (out, signalled) {
+        match (out, check.signalled) {
             (Ok(nl), _) => PyNavigationLoop::new(py, &nl),
             (Err(_), Some(sig)) => Err(sig),
             (Err(e), None) => Err(e),

@@ -3,7 +3,7 @@
 //! Cholesky factorization), or the blockwise projection onto the PSD cone.
 
 use super::qp::scatter;
-use super::{HessianMode, SqpSolver, ACTIVE_MULTIPLIER_REL, AUGMENTATION_ATTEMPTS};
+use super::{HessianMode, SqpSolver, AUGMENTATION_ATTEMPTS};
 use nalgebra::{Matrix5, SymmetricEigen};
 
 /// Relative floor for the eigenvalues of the projected exact Hessian blocks.
@@ -153,11 +153,9 @@ impl SqpSolver {
             HessianMode::ExactAugmented => {
                 self.aug_rows.clear();
                 if use_multipliers {
-                    let zmax = self.z[self.lay.n_eq..]
-                        .iter()
-                        .fold(1.0_f64, |m, v| m.max(*v));
+                    let threshold = self.active_threshold();
                     for row in self.lay.n_eq..self.lay.rows() {
-                        if self.z[row] > ACTIVE_MULTIPLIER_REL * zmax {
+                        if self.z[row] > threshold {
                             self.aug_rows.push(row);
                         }
                     }

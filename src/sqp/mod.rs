@@ -939,10 +939,7 @@ impl SqpSolver {
     /// [`ACTIVE_SET_UPDATES`] times within the screened rows ([`SqpSolver::check_active_set`]).
     /// Missed without trying if a row predicted active is not one of the screened QP's.
     fn solve_active_set(&mut self, report: &mut SqpReport) -> Shortcut {
-        let zmax = self.z[self.lay.n_eq..]
-            .iter()
-            .fold(1.0_f64, |m, v| m.max(*v));
-        let threshold = ACTIVE_MULTIPLIER_REL * zmax;
+        let threshold = self.active_threshold();
         if (self.lay.n_eq..self.lay.rows()).any(|r| self.z[r] > threshold && !self.screened.kept[r])
         {
             return Shortcut::Missed;
@@ -1010,6 +1007,15 @@ impl SqpSolver {
         let by: f64 = self.active_qp.qp.b.iter().zip(y).map(|(b, y)| b * y).sum();
         let y1: f64 = y.iter().map(|v| v.abs()).sum();
         y1 > 0.0 && (by.abs() / y1) > self.settings.feasibility_tolerance
+    }
+
+    /// The multiplier above which an inequality row counts as predicted active (for the
+    /// augmentation and the active-set QP): [`ACTIVE_MULTIPLIER_REL`] of the largest, or of 1.
+    pub(super) fn active_threshold(&self) -> f64 {
+        let zmax = self.z[self.lay.n_eq..]
+            .iter()
+            .fold(1.0_f64, |m, v| m.max(*v));
+        ACTIVE_MULTIPLIER_REL * zmax
     }
 
     /// Fill and solve the active-set QP with the current active set.

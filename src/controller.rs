@@ -1,9 +1,11 @@
 //! The MPC feedback law (19) with warm start and a certified fallback.
 //!
 //! * [`Controller::solve`] is a cold solve of OCP (18): a multistart from every Lemma 2 variant
-//!   of the guess (24) and from guesses that already travel along each maneuver's path during
-//!   the first `N` steps at the wheel-speed limit (full and half speed); the best admissible
-//!   result wins.
+//!   of the guess (24), from guesses that already travel along each maneuver's path during
+//!   the first `N` steps at the wheel-speed limit (full and half speed) and from seeded random
+//!   perturbations of them (stopped as duplicates near a minimum already found), polished from
+//!   the best result with adjacent inputs swapped and from small perturbations; the best
+//!   admissible result wins (of two that tie to 1e-8 relative, the first found).
 //! * [`Controller::step`] returns `mu(x) = u*_0`. The *certified candidate* is the previous
 //!   sequence shifted by one step with the split of the proof of Theorem 6 (if `u_N ∉ U` it is
 //!   replaced by `alpha u_N`, `(1 - alpha) u_N` with `alpha u_N ∈ ∂U`), rolled out from the
@@ -65,6 +67,7 @@ use crate::sets::SET_TOL;
 use crate::sqp::{SqpReport, SqpSettings, SqpSolver, SqpStatus, WarmMultipliers, MAX_ITERATIONS};
 use crate::theory::{constants, Constants};
 use std::f64::consts::PI;
+use std::ops::Range;
 use std::time::{Duration, Instant};
 
 /// Controller settings.
@@ -98,9 +101,22 @@ pub struct ControllerSettings {
     pub multistart_seed: u64,
     /// Re-solves from small perturbations of the best multistart result (polishing).
     pub multistart_polish: usize,
-    /// SQP iteration cap of each multistart run in the first phase (the most promising
-    /// unfinished runs are then continued with `sqp.max_iterations`).
+    /// SQP iteration cap of each structured guess's multistart run in the first phase (the most
+    /// promising unfinished runs are then continued with `sqp.max_iterations`).
     pub multistart_iterations: usize,
+    /// SQP iteration cap of each random perturbation's run in the first phase (they start
+    /// farther from a solution; the unfinished ones compete for the continuation like the
+    /// others).
+    pub multistart_perturbation_iterations: usize,
+    /// Duplicate radius of the perturbations' runs, as a fraction of the input bounds
+    /// (`0.5 omega_max d / 2` for `u1`, the largest turn rate of U∩D for `u2`): a run stops once
+    /// every one of its inputs lies this close to a minimum that a structured guess's run
+    /// converged to (it would converge there too). `0` turns the test off; in `[0, 1]`.
+    pub multistart_duplicate_radius: f64,
+    /// Swap polish (default true): after the first two phases, the best result is re-solved
+    /// with each pair of adjacent inputs of its first `N` steps exchanged (`N - 1` solves). Neighbouring local
+    /// minima differ by when a saturated turn happens; random perturbations rarely find them.
+    pub multistart_swaps: bool,
     /// Threads for the first phase of the multistart (default 1: no thread is spawned). The
     /// starts are independent and merged in a fixed order, so the solution is the same for any
     /// number of threads. The first phase is most of a cold solve: on 2 cores, 2 threads take
@@ -135,10 +151,13 @@ impl Default for ControllerSettings {
             accept_tolerance: 1e-7,
             multistart_speeds: [1.0, 0.5],
             warm_max_iterations: 10,
-            multistart_perturbations: 24,
+            multistart_perturbations: 18,
             multistart_seed: 0x7470_6d63,
             multistart_polish: 4,
             multistart_iterations: 15,
+            multistart_perturbation_iterations: 10,
+            multistart_duplicate_radius: 0.1,
+            multistart_swaps: true,
             multistart_threads: 1,
             warm_start_prediction: true,
             real_time: false,
@@ -201,6 +220,10 @@ impl ControllerSettings {
         }
         for (name, v) in [
             ("multistart_iterations", self.multistart_iterations),
+            (
+                "multistart_perturbation_iterations",
+                self.multistart_perturbation_iterations,
+            ),
             ("warm_max_iterations", self.warm_max_iterations),
         ] {
             if v > MAX_ITERATIONS {
@@ -210,10 +233,27 @@ impl ControllerSettings {
                 });
             }
         }
-        if self.multistart_iterations == 0 {
+        for (name, v) in [
+            ("multistart_iterations", self.multistart_iterations),
+            (
+                "multistart_perturbation_iterations",
+                self.multistart_perturbation_iterations,
+            ),
+        ] {
+            if v == 0 {
+                return Err(Error::InvalidArgument {
+                    name,
+                    reason: "must be >= 1".into(),
+                });
+            }
+        }
+        if !(0.0..=1.0).contains(&self.multistart_duplicate_radius) {
             return Err(Error::InvalidArgument {
-                name: "multistart_iterations",
-                reason: "must be >= 1".into(),
+                name: "multistart_duplicate_radius",
+                reason: format!(
+                    "must lie in [0, 1] (a fraction of the input bounds), got {}",
+                    self.multistart_duplicate_radius
+                ),
             });
         }
         if !(1..=MAX_MULTISTART_THREADS).contains(&self.multistart_threads) {
@@ -717,8 +757,9 @@ impl Controller {
     }
 
     /// The cold solve: phase 1 runs every start with a short iteration cap, phase 2 continues
-    /// the most promising unfinished runs, and the best result is polished from small
-    /// perturbations. Every admissible result and guess competes; the cheapest wins.
+    /// the most promising unfinished runs, then the best result is polished: from its adjacent
+    /// swaps and from small perturbations. Every admissible result and guess competes; the
+    /// cheapest wins.
     fn multistart(&mut self, x: &State) -> Result<Solution> {
         let start = Instant::now();
         let guesses = self.initial_guesses(x)?;
@@ -728,6 +769,9 @@ impl Controller {
             search.merge_start(i, run?, &guesses[i]);
         }
         self.continue_unfinished(x, &mut search);
+        if self.settings.multistart_swaps {
+            self.swap_polish(x, &mut search);
+        }
         self.polish(x, &mut search);
         let best = search.best.ok_or_else(|| {
             Error::NoAdmissibleInput("no feasible sequence found from any start".into())
@@ -748,27 +792,74 @@ impl Controller {
         })
     }
 
-    /// Phase 1: every start with the iteration cap `multistart_iterations`, on
-    /// `multistart_threads` threads (at most the machine's parallelism); the runs are
-    /// independent and returned in guess order, so the result does not depend on the number of
-    /// threads.
+    /// Phase 1: first the structured guesses (the first `len - multistart_perturbations`
+    /// guesses) with the cap `multistart_iterations`, then the random perturbations with the cap
+    /// `multistart_perturbation_iterations`, each of which stops as a duplicate once it comes
+    /// within `multistart_duplicate_radius` of a minimum a structured run converged to. Each
+    /// part runs on `multistart_threads` threads (at most the machine's parallelism); the runs
+    /// of a part are independent and returned in guess order, so the result does not depend on
+    /// the number of threads.
     fn phase_one(
         &mut self,
         x: &State,
         guesses: &[Vec<Input>],
+    ) -> Result<Vec<(usize, Result<StartRun>)>> {
+        let structured = guesses
+            .len()
+            .saturating_sub(self.settings.multistart_perturbations);
+        let cap = self.settings.multistart_iterations;
+        let mut runs = self.run_part(x, guesses, 0..structured, cap)?;
+        // the minima of the structured runs, for the duplicate test of the perturbations
+        let mut minima = Vec::new();
+        if self.settings.multistart_duplicate_radius > 0.0 {
+            for r in runs.iter().filter_map(|(_, r)| r.as_ref().ok()) {
+                if r.report.status == SqpStatus::Converged {
+                    minima.extend_from_slice(&r.inputs);
+                }
+            }
+        }
+        let uset = self.ocp.input_set();
+        let rel = self.settings.multistart_duplicate_radius;
+        let radius = [
+            rel * 0.5 * uset.limit(),
+            rel * self
+                .ocp
+                .turn_rate_set()
+                .max_turn_rate()
+                .min(uset.limit() / uset.track_width()),
+        ];
+        self.solver.set_known_minima(&minima, radius);
+        for h in &mut self.helpers {
+            h.set_known_minima(&minima, radius);
+        }
+        let cap = self.settings.multistart_perturbation_iterations;
+        let rest = self.run_part(x, guesses, structured..guesses.len(), cap);
+        self.solver.set_known_minima(&[], radius);
+        for h in &mut self.helpers {
+            h.set_known_minima(&[], radius);
+        }
+        runs.extend(rest?);
+        Ok(runs)
+    }
+
+    /// The phase-1 runs of the guesses `part` with the iteration cap `cap`, on
+    /// `multistart_threads` threads (see [`Controller::phase_one`]).
+    fn run_part(
+        &mut self,
+        x: &State,
+        guesses: &[Vec<Input>],
+        part: Range<usize>,
+        cap: usize,
     ) -> Result<Vec<(usize, Result<StartRun>)>> {
         let parallel = std::thread::available_parallelism().map_or(1, |n| n.get());
         let threads = self
             .settings
             .multistart_threads
             .min(parallel)
-            .min(guesses.len())
+            .min(part.len())
             .max(1);
         let deadline = self.deadline;
-        let limits = RunLimits {
-            cap: self.settings.multistart_iterations,
-            deadline,
-        };
+        let limits = RunLimits { cap, deadline };
         while self.helpers.len() + 1 < threads {
             self.helpers
                 .push(SqpSolver::new(&self.ocp, self.settings.sqp)?);
@@ -776,8 +867,8 @@ impl Controller {
         for h in &mut self.helpers {
             h.set_deadline(deadline);
         }
-        // thread t runs the guesses t, t + threads, ...: the helpers on spawned threads, the
-        // controller's own solver on this one (with one thread nothing is spawned)
+        // thread t runs the guesses lo + t, lo + t + threads, ...: the helpers on spawned
+        // threads, the controller's own solver on this one (with one thread nothing is spawned)
         let (ocp, solver) = (&self.ocp, &mut self.solver);
         let helpers = &mut self.helpers[..threads - 1];
         let mut runs = std::thread::scope(|scope| {
@@ -785,10 +876,11 @@ impl Controller {
                 .iter_mut()
                 .enumerate()
                 .map(|(h, s)| {
-                    scope.spawn(move || run_starts(s, ocp, x, guesses, h + 1, threads, limits))
+                    let part = part.start + h + 1..part.end;
+                    scope.spawn(move || run_starts(s, ocp, x, guesses, part, threads, limits))
                 })
                 .collect();
-            let mut runs = run_starts(solver, ocp, x, guesses, 0, threads, limits);
+            let mut runs = run_starts(solver, ocp, x, guesses, part.clone(), threads, limits);
             for h in handles {
                 match h.join() {
                     Ok(r) => runs.extend(r),
@@ -839,6 +931,39 @@ impl Controller {
             if refines_best || search.better(&e) {
                 search.best = Some(Candidate::run(e, self.solver.inputs(), rep));
                 search.best_run = None;
+            }
+        }
+    }
+
+    /// Swap polish: re-solve from the best result with the inputs `k` and `k + 1` exchanged,
+    /// for every `k + 1 < N` (like the polish, each run with `sqp.max_iterations`). A
+    /// neighbouring local minimum often makes the same saturated turn one step earlier or later
+    /// (on the paper setup at N = 5 up to 1e-4 cheaper, and out of reach of the random
+    /// perturbations).
+    fn swap_polish(&mut self, x: &State, search: &mut Search) {
+        let Some(base) = search.best.as_ref().map(|b| b.inputs.clone()) else {
+            return;
+        };
+        let mut g = base.clone();
+        for k in 0..self.ocp.horizon().saturating_sub(1) {
+            if past(self.deadline) {
+                return;
+            }
+            g.copy_from_slice(&base);
+            g.swap(k, k + 1);
+            let rep = self.solver.run(
+                x,
+                &g,
+                None,
+                self.settings.sqp.max_iterations,
+                WarmMultipliers::Zero,
+            );
+            search.total_iterations += rep.iterations;
+            let e = self
+                .ocp
+                .rollout_eval(x, self.solver.inputs(), &mut self.trial_x);
+            if search.better(&e) {
+                search.best = Some(Candidate::run(e, self.solver.inputs(), rep));
             }
         }
     }
@@ -1157,21 +1282,23 @@ struct StartRun {
     result: SequenceEval,
     inputs: Vec<Input>,
     states: Vec<State>,
+    /// Stopped near a minimum of a structured run (see [`Controller::phase_one`]).
+    duplicate: bool,
 }
 
-/// Run the guesses `first, first + stride, ...` on `solver` (one multistart thread).
+/// Run the guesses `part.start, part.start + stride, ...` on `solver` (one multistart thread).
 fn run_starts(
     solver: &mut SqpSolver,
     ocp: &Ocp,
     x: &State,
     guesses: &[Vec<Input>],
-    first: usize,
+    part: Range<usize>,
     stride: usize,
     limits: RunLimits,
 ) -> Vec<(usize, Result<StartRun>)> {
     let RunLimits { cap, deadline } = limits;
-    let mut out = Vec::with_capacity(guesses.len() / stride + 1);
-    for i in (first..guesses.len()).step_by(stride) {
+    let mut out = Vec::with_capacity(part.len() / stride + 1);
+    for i in part.step_by(stride) {
         let run = ocp.evaluate(x, &guesses[i]).and_then(|(guess, states)| {
             if past(deadline) {
                 // out of time: the guess stands for itself (it is a candidate anyway)
@@ -1181,6 +1308,7 @@ fn run_starts(
                     result: guess,
                     inputs: guesses[i].clone(),
                     states,
+                    duplicate: false,
                 });
             }
             let report = solver.run(x, &guesses[i], None, cap, WarmMultipliers::Zero);
@@ -1191,6 +1319,7 @@ fn run_starts(
                 result,
                 inputs: solver.inputs().to_vec(),
                 states: solver.states().to_vec(),
+                duplicate: solver.stopped_as_duplicate(),
             })
         });
         out.push((i, run));
@@ -1289,9 +1418,15 @@ impl Search {
         }
     }
 
-    /// Whether `e` is admissible (to `tol`) and cheaper than the best candidate so far.
+    /// Whether `e` is admissible (to `tol`) and cheaper than the best candidate so far by more
+    /// than the value accuracy of the SQP ([`CONTINUATION_COST_SLACK`] relative): of two minima
+    /// that tie to that accuracy (mirror images, such as driving forward or backward around
+    /// the same obstacle-free path), the one found first stays, whatever rounding says.
     fn better(&self, e: &SequenceEval) -> bool {
-        admissible(e, self.tol) && self.best.as_ref().is_none_or(|b| e.cost < b.eval.cost)
+        admissible(e, self.tol)
+            && self.best.as_ref().is_none_or(|b| {
+                e.cost < b.eval.cost - CONTINUATION_COST_SLACK * b.eval.cost.abs().max(1.0)
+            })
     }
 
     /// Merge the phase-1 run of guess `i`: its result and the guess itself compete, and a run
@@ -1316,7 +1451,10 @@ impl Search {
             });
             self.best_run = None;
         }
-        if rep.status == SqpStatus::IterationLimit && rep.max_violation <= UNFINISHED_MAX_VIOLATION
+        // a duplicate's minimum is already known: nothing to continue
+        if rep.status == SqpStatus::IterationLimit
+            && !run.duplicate
+            && rep.max_violation <= UNFINISHED_MAX_VIOLATION
         {
             self.unfinished.push(Unfinished {
                 cost: run.result.cost,

@@ -795,10 +795,41 @@ def test_readme_parking_sentence_is_the_experiments(paper_cli_run: tuple[Path, s
     sentence = summary["statements"]["parking"]
     assert sentence == paper.parking_statement(summary["rows"])
     assert sentence in _flat(_readme()), f"README does not say: {sentence}"
-    # the issue's observation, from the data: both horizons forward around the left
+    # from the data: both horizons take the same way around (one of two mirror-image minima of
+    # equal value, see the next test), and the README says which
     park = [r for r in summary["rows"] if r["case"] == paper.PARKING_CASE]
-    assert {(r["motion"]["direction"], r["motion"]["side"]) for r in park} == {("forward", "left")}
-    assert all(1.2 < r["motion"]["min_x1"] < 1.3 for r in park)
+    ways = {(r["motion"]["direction"], r["motion"]["side"]) for r in park}
+    assert len(ways) == 1
+    (direction, side), = ways
+    assert f"both horizons drive {direction} around the {side}" in _flat(_readme())
+
+
+def test_parking_plan_and_its_mirror_image_have_the_same_value() -> None:
+    """The README's remark on the parking case: the cold plan with every input negated is
+    admissible and has the same value (evaluated independently by ``Controller.evaluate``), so
+    the direction the loop takes is a tie between two minima."""
+    import tmpc
+
+    for n in (1, 5):
+        s = tmpc.setup("paper")
+        ctrl = tmpc.Controller(
+            tmpc.Robot(
+                wheel_diameter=s["wheel_diameter"],
+                track_width=s["track_width"],
+                omega_max=s["omega_max"],
+            ),
+            tmpc.Workspace.polygon(np.asarray(s["vertices"])),
+            target=s["target"], dt=s["dt"], eta=s["eta"], beta=s["beta"], Q=s["Q"], R=s["R"],
+            horizon=n,
+        )  # fmt: skip
+        x0 = np.array(paper.INITIAL_STATES[paper.PARKING_CASE - 1])
+        sol = ctrl.solve(x0)
+        u = np.asarray(sol.u)
+        cost, viol = ctrl.evaluate(x0, -u)
+        assert viol <= 1e-9
+        assert abs(cost - sol.cost) <= 1e-9 * sol.cost
+        # a different plan: the first input drives and turns (its negation the other way)
+        assert abs(u[0, 0]) > 0.05 and abs(u[0, 1]) > 1.0
 
 
 def test_readme_table_is_the_experiments(paper_cli_run: tuple[Path, str]) -> None:

@@ -372,6 +372,13 @@ pub struct SqpSolver {
     /// Whether a QP proved infeasible by a shortcut is followed by the elastic QP (see
     /// [`SqpSolver::set_elastic_after_shortcut`]).
     elastic_after_shortcut: bool,
+    /// Local minima of other multistart runs (each `N + 4` inputs, concatenated) and the radius
+    /// per input component within which a solve stops as their duplicate (see
+    /// [`SqpSolver::set_known_minima`]).
+    known_minima: Vec<Input>,
+    known_radius: [f64; 2],
+    /// Whether the last solve stopped near a known minimum.
+    stopped_as_duplicate: bool,
 }
 
 /// Which QP gave the step.
@@ -521,6 +528,9 @@ impl SqpSolver {
             mu: 0.0,
             deadline: None,
             elastic_after_shortcut: true,
+            known_minima: Vec::new(),
+            known_radius: [0.0; 2],
+            stopped_as_duplicate: false,
             z_shift: vec![0.0; rows],
             have_solved: false,
             z_corr: vec![0.0; rows],
@@ -622,6 +632,32 @@ impl SqpSolver {
         self.elastic_after_shortcut = on;
     }
 
+    /// Stop a solve (unfinished, [`SqpStatus::IterationLimit`]) as soon as its inputs lie within
+    /// `radius` (per input component, at every step) of one of `minima` (each `N + 4` inputs,
+    /// concatenated): the multistart's duplicate test. An empty `minima` turns it off.
+    pub(crate) fn set_known_minima(&mut self, minima: &[Input], radius: [f64; 2]) {
+        self.known_minima.clear();
+        self.known_minima.extend_from_slice(minima);
+        self.known_radius = radius;
+    }
+
+    /// Whether the last solve stopped near a known minimum ([`SqpSolver::set_known_minima`]).
+    pub(crate) fn stopped_as_duplicate(&self) -> bool {
+        self.stopped_as_duplicate
+    }
+
+    /// Whether the current iterate's inputs lie within the radius of a known minimum.
+    fn near_known_minimum(&self) -> bool {
+        let m = self.lay.m;
+        let [r1, r2] = self.known_radius;
+        self.known_minima.chunks_exact(m).any(|min| {
+            min.iter().enumerate().all(|(k, u)| {
+                let ui = self.lay.u(k);
+                (self.w[ui] - u[0]).abs() <= r1 && (self.w[ui + 1] - u[1]).abs() <= r2
+            })
+        })
+    }
+
     /// Stop every solve at `deadline` (besides [`SqpSettings::time_budget`]); the controller
     /// sets it so that its budget bounds a whole step.
     pub(crate) fn set_deadline(&mut self, deadline: Option<Instant>) {
@@ -703,6 +739,7 @@ impl SqpSolver {
         };
         let exact = self.settings.hessian != HessianMode::GaussNewton;
         self.fallbacks_to_projection = 0;
+        self.stopped_as_duplicate = false;
         let mut faults = FaultCounter::new(self.settings.faults.qp_failure_period);
         let mut have_multipliers = warm_multipliers;
         loop {
@@ -756,6 +793,12 @@ impl SqpSolver {
                 );
             }
             self.w.copy_from_slice(&self.w_trial);
+            if self.near_known_minimum() {
+                // a duplicate of a minimum found before: the run stops unfinished
+                self.stopped_as_duplicate = true;
+                report.status = SqpStatus::IterationLimit;
+                break;
+            }
         }
         self.have_z_corr = warm_multipliers && report.status == SqpStatus::Converged;
         if self.have_z_corr {

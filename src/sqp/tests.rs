@@ -192,3 +192,64 @@ fn active_set_qp_rejects_a_wrong_active_set() {
     }
     assert_eq!(rejected, plans.len());
 }
+
+/// The multistart's duplicate test: a solve that would converge to a known minimum stops as
+/// soon as every input is within the radius of it (checked against the definition), earlier
+/// than without the test; a solve that converges elsewhere is not touched (same iterates).
+#[test]
+fn duplicate_stop_ends_runs_that_reach_a_known_minimum_only() {
+    let ocp = Ocp::new(OcpSpec::paper(5)).unwrap();
+    let ctrl = Controller::new(OcpSpec::paper(5), ControllerSettings::default()).unwrap();
+    let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+    let x0 = State::new(1.7945977885489754, -0.7526741919580582, -0.4817541292647971);
+    let guesses = ctrl.initial_guesses(&x0).unwrap();
+    // every guess solved to convergence without the test; the first minimum becomes known
+    let cap = solver.settings.max_iterations;
+    let mut runs = Vec::new();
+    for g in &guesses {
+        let rep = solver.run(&x0, g, None, cap, WarmMultipliers::Zero);
+        assert!(!solver.stopped_as_duplicate());
+        runs.push((rep, solver.inputs().to_vec()));
+    }
+    let (first, rest) = runs.split_first().unwrap();
+    assert_eq!(first.0.status, SqpStatus::Converged);
+    let known = &first.1;
+    let radius = [0.1 * 0.5 * ocp.input_set().limit(), 0.1 * 4.712];
+    let within = |u: &[Input]| {
+        u.iter()
+            .zip(known)
+            .all(|(a, b)| (a[0] - b[0]).abs() <= radius[0] && (a[1] - b[1]).abs() <= radius[1])
+    };
+    solver.set_known_minima(known, radius);
+    let (mut stopped, mut untouched) = (0, 0);
+    for (g, (rep, inputs)) in guesses[1..].iter().zip(rest) {
+        let same_minimum = rep.status == SqpStatus::Converged
+            && (rep.cost - first.0.cost).abs() <= 1e-9 * first.0.cost
+            && within(inputs);
+        let with = solver.run(&x0, g, None, cap, WarmMultipliers::Zero);
+        if solver.stopped_as_duplicate() {
+            stopped += 1;
+            assert!(within(solver.inputs()), "stopped outside the radius");
+            assert_eq!(with.status, SqpStatus::IterationLimit);
+            assert!(with.iterations <= rep.iterations);
+        } else {
+            // never near the known minimum: exactly the run without the test
+            assert!(
+                !same_minimum,
+                "a run converging to the known minimum was not stopped"
+            );
+            assert_eq!(with.iterations, rep.iterations);
+            assert_eq!(with.cost.to_bits(), rep.cost.to_bits());
+            assert_eq!(solver.inputs(), &inputs[..]);
+            untouched += 1;
+        }
+    }
+    assert!(
+        stopped >= 3 && untouched >= 3,
+        "stopped {stopped}, untouched {untouched}"
+    );
+    // no minima: the test is off
+    solver.set_known_minima(&[], radius);
+    solver.run(&x0, &guesses[1], None, cap, WarmMultipliers::Zero);
+    assert!(!solver.stopped_as_duplicate());
+}

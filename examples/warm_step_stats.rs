@@ -13,6 +13,9 @@
 //! state after every step (`x_{k+1} = f(x_k, u_k) + w_k`), as a real robot's measurements are;
 //! a state pushed outside C is put back onto C (the estimator's job), so every step is warm.
 //! `--far D` also prints the statistics of the steps at least D (max-norm) from x* only.
+//! `--budget US` sets `SqpSettings::time_budget` to US microseconds and prints how far the
+//! slowest step overran it, beside the time of one QP: the median of 50 single SQP iterations
+//! (evaluation and interior-point QP) from guess (24) at the first start.
 
 use std::f64::consts::{FRAC_PI_2, PI};
 use tmpc::{Controller, ControllerSettings, OcpSpec, State, StepPath};
@@ -24,6 +27,8 @@ pub struct Config {
     pub noise: f64,
     pub real_time: bool,
     pub prediction: bool,
+    /// `SqpSettings::time_budget` in microseconds.
+    pub budget: Option<f64>,
 }
 
 /// The statistics of the warm steps of one configuration.
@@ -82,11 +87,14 @@ pub fn run(cfg: Config, far: f64) -> Result<(Stats, Stats), tmpc::Error> {
         State::new(-1.5, -1.5, PI),
         State::new(1.5, -1.5, 0.0),
     ];
-    let settings = ControllerSettings {
+    let mut settings = ControllerSettings {
         warm_start_prediction: cfg.prediction,
         real_time: cfg.real_time,
         ..ControllerSettings::default()
     };
+    settings.sqp.time_budget = cfg
+        .budget
+        .map(|us| std::time::Duration::from_secs_f64(us * 1e-6));
     let mut normal = normal_source(0x5eed);
     let mut ctrl = Controller::new(OcpSpec::paper(cfg.horizon), settings)?;
     let target = *ctrl.ocp().target();
@@ -158,6 +166,28 @@ pub fn run(cfg: Config, far: f64) -> Result<(Stats, Stats), tmpc::Error> {
     Ok((all, distant))
 }
 
+/// The median time in µs of one SQP iteration (evaluation and the interior-point QP, zero
+/// multipliers) from guess (24) at the first Section VI start, over 50 repetitions.
+pub fn one_qp_time(n: usize) -> Result<f64, tmpc::Error> {
+    let ocp = tmpc::Ocp::new(OcpSpec::paper(n))?;
+    let settings = tmpc::SqpSettings {
+        max_iterations: 1,
+        ..Default::default()
+    };
+    let mut s = tmpc::SqpSolver::new(&ocp, settings)?;
+    let x0 = State::new(-1.5, 1.5, FRAC_PI_2);
+    let m = &tmpc::maneuvers(&x0, ocp.target(), 0.5, ocp.turn_rate_set(), ocp.workspace())?[0];
+    let guess = tmpc::guess_24(&x0, n, m)?;
+    let mut times: Vec<f64> = (0..50)
+        .map(|_| {
+            s.solve(&x0, &guess, None)
+                .map(|r| r.solve_time.as_secs_f64() * 1e6)
+        })
+        .collect::<Result<_, _>>()?;
+    times.sort_by(f64::total_cmp);
+    Ok(times[times.len() / 2])
+}
+
 /// The table header of [`row`].
 pub const HEADER: &str = "   N  steps  median µs   p90 µs   p99 µs   max µs   CPU median/p99/max µs  SQP it/step  IPM it/QP  active-set QPs  fallbacks  closed-loop cost  (25) fails";
 
@@ -208,17 +238,22 @@ fn main() -> Result<(), tmpc::Error> {
     };
     let noise = value("--noise").unwrap_or(0.0);
     let far = value("--far");
+    let budget = value("--budget");
     let mut horizons: Vec<usize> = args
         .iter()
         .enumerate()
-        .filter(|(i, _)| *i == 0 || (args[i - 1] != "--noise" && args[i - 1] != "--far"))
+        .filter(|(i, _)| {
+            *i == 0 || !["--noise", "--far", "--budget"].contains(&args[i - 1].as_str())
+        })
         .filter_map(|(_, a)| a.parse().ok())
         .collect();
     if horizons.is_empty() {
         horizons = vec![1, 5];
     }
     println!(
-        "warm_start_prediction = {prediction}, real_time = {real_time}, noise sigma = {noise:e}"
+        "warm_start_prediction = {prediction}, real_time = {real_time}, noise sigma = {noise:e}, \
+         time budget = {}",
+        budget.map_or("none".to_string(), |b| format!("{b} µs"))
     );
     println!("{HEADER}");
     for n in horizons {
@@ -227,9 +262,18 @@ fn main() -> Result<(), tmpc::Error> {
             noise,
             real_time,
             prediction,
+            budget,
         };
         let (all, distant) = run(cfg, far.unwrap_or(f64::INFINITY))?;
         println!("{}", row(n, &all));
+        if let Some(b) = budget {
+            let max = all.times.last().copied().unwrap_or(0.0);
+            println!(
+                "     slowest step {max:.0} µs = budget {b:.0} µs {:+.0} µs; one QP (SQP iteration from guess (24)) {:.0} µs",
+                max - b,
+                one_qp_time(n)?
+            );
+        }
         if let Some(d) = far {
             println!("{}   (steps at least {d} from x*)", row(n, &distant));
         }

@@ -505,7 +505,12 @@ impl Controller {
     /// Start the time budget of a step or solve at `start`: every SQP run of it stops at
     /// `start + time_budget`.
     fn start_budget(&mut self, start: Instant) {
-        self.deadline = self.settings.sqp.time_budget.map(|b| start + b);
+        // a budget beyond the clock's range is no deadline
+        self.deadline = self
+            .settings
+            .sqp
+            .time_budget
+            .and_then(|b| start.checked_add(b));
         self.solver.set_deadline(self.deadline);
     }
 

@@ -289,6 +289,28 @@ fn the_time_budget_bounds_a_cold_step() {
     assert!(c.ocp().input_set().contains(&u, SET_TOL));
 }
 
+/// A budget beyond the clock's range (`Duration::MAX`) is no deadline: the steps are those of
+/// a controller without a budget (it used to overflow `Instant + Duration`, a panic).
+#[test]
+fn a_budget_beyond_the_clock_is_no_deadline() {
+    let settings = ControllerSettings {
+        sqp: SqpSettings {
+            time_budget: Some(Duration::MAX),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let mut c = Controller::new(OcpSpec::paper(1), settings).unwrap();
+    let mut free = Controller::new(OcpSpec::paper(1), ControllerSettings::default()).unwrap();
+    let mut x = State::new(1.5, -1.5, 0.0);
+    for _ in 0..5 {
+        let (a, b) = (c.step_report(&x).unwrap(), free.step_report(&x).unwrap());
+        assert_eq!(a.input, b.input);
+        assert_eq!(a.sqp.status, b.sqp.status);
+        x = c.ocp().model().f(&x, &a.input);
+    }
+}
+
 #[test]
 fn the_target_may_lie_on_c_to_half_of_set_tol() {
     let inside = State::new(0.5, 2.0 + 0.4 * SET_TOL, 1.0);

@@ -52,8 +52,8 @@ use self::constraints::StageEval;
 use self::hessian::HESSIAN_BANDWIDTH;
 use self::layout::Layout;
 use self::qp::{
-    clarabel_settings, copy_into_elastic, prebuild, solve_qp, ActiveSet, Qp, QpOutcome, Screened,
-    StageSlots, ACTIVE_SET_RESIDUAL,
+    attach_deadline, clarabel_settings, copy_into_elastic, prebuild, solve_qp, ActiveSet, Qp,
+    QpDeadline, QpOutcome, Screened, StageSlots, ACTIVE_SET_RESIDUAL,
 };
 use crate::cost::CostEval;
 use crate::model::{Input, State};
@@ -97,8 +97,12 @@ pub(crate) const SCREENED_MAX_ITERATIONS: u32 = 50;
 
 /// How many times the active-set QP's active set is updated (rows with negative multipliers
 /// out, violated rows in) before the screened QP is solved instead. Each update is one more
-/// Clarabel solve at its initial point (one factorization).
-pub(crate) const ACTIVE_SET_UPDATES: usize = 3;
+/// Clarabel solve at its initial point (one factorization), so ten cost about one
+/// interior-point QP (10-12 factorizations). Along the Section VI loops, 3 updates left warm
+/// steps where the active set changes by more to the interior-point QP (N = 5: p99 396 µs,
+/// max under sigma = 1e-3 noise 3.1 ms; with 10: 329 µs and 2.0 ms, the same closed loops and
+/// the same cold multistart, 0.3 % fewer instructions).
+pub(crate) const ACTIVE_SET_UPDATES: usize = 10;
 
 /// Largest iteration cap ([`SqpSettings::max_iterations`], and the caps of
 /// [`crate::ControllerSettings`]: `multistart_iterations`, `warm_max_iterations`).
@@ -125,9 +129,11 @@ pub struct SqpSettings {
     /// [`crate::Controller::step`] or [`crate::Controller::solve`], cold multistart included:
     /// every SQP run of the step stops when the step's budget is used up, and the best
     /// admissible sequence so far (at worst the certified candidate or guess (24)) is applied.
-    /// The budget is checked before every SQP iteration, so a step can overrun it by one
-    /// iteration (one evaluation and one QP) plus the rollouts of the candidates. Must be at
-    /// least 1 ns.
+    /// The budget is checked before every SQP iteration and before each QP of an iteration (the
+    /// full QP after a missed shortcut, the elastic QP after a failed full QP), and it is each
+    /// interior-point QP's time limit (Clarabel's `time_limit`): a step overruns it by at most
+    /// one QP's last interior-point iteration (or one active-set solve), one evaluation and the
+    /// rollouts of the candidates. Must be at least 1 ns.
     pub time_budget: Option<Duration>,
     /// Hessian approximation.
     pub hessian: HessianMode,
@@ -372,6 +378,9 @@ pub struct SqpSolver {
     /// Whether a QP proved infeasible by a shortcut is followed by the elastic QP (see
     /// [`SqpSolver::set_elastic_after_shortcut`]).
     elastic_after_shortcut: bool,
+    /// The deadline of every QP's interior-point iterations: the end of the time budget of the
+    /// current solve or the step's deadline, whichever comes first.
+    qp_deadline: QpDeadline,
     /// Local minima of other multistart runs (each `N + 4` inputs, concatenated) and the radius
     /// per input component within which a solve stops as their duplicate (see
     /// [`SqpSolver::set_known_minima`]).
@@ -466,8 +475,10 @@ impl SqpSolver {
         screened.qp.settings.max_iter = screened.qp.settings.max_iter.min(SCREENED_MAX_ITERATIONS);
         let mut active_qp = ActiveSet::new(&screened, lay.n_eq);
         let (mut qp, mut eqp) = (qp, eqp);
+        let qp_deadline = QpDeadline::new();
         for q in [&mut qp, &mut eqp, &mut screened.qp, &mut active_qp.qp] {
             prebuild(q);
+            attach_deadline(q, &qp_deadline);
         }
         let rows = lay.rows();
         let m = lay.m;
@@ -528,6 +539,7 @@ impl SqpSolver {
             mu: 0.0,
             deadline: None,
             elastic_after_shortcut: true,
+            qp_deadline,
             known_minima: Vec::new(),
             known_radius: [0.0; 2],
             stopped_as_duplicate: false,
@@ -557,6 +569,8 @@ impl SqpSolver {
         let s = clarabel_settings(&settings);
         self.qp.settings = s.clone();
         self.screened.qp.settings = s.clone();
+        // the screened QP keeps its own cap (as in `new`)
+        self.screened.qp.settings.max_iter = s.max_iter.min(SCREENED_MAX_ITERATIONS);
         self.eqp.settings = s;
         for qp in [&mut self.qp, &mut self.eqp, &mut self.screened.qp] {
             if let Some(solver) = qp.solver.as_mut() {
@@ -725,6 +739,11 @@ impl SqpSolver {
     ) -> SqpReport {
         let max_iterations = max_iterations.min(self.settings.max_iterations).max(1);
         let start = Instant::now();
+        let end = self.settings.time_budget.and_then(|b| start.checked_add(b));
+        self.qp_deadline.set(match (end, self.deadline) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        });
         let warm_multipliers = self.start_iterate(x0, inputs, states, multipliers);
         let mut report = SqpReport {
             status: SqpStatus::IterationLimit,
@@ -759,13 +778,14 @@ impl SqpSolver {
             // QP subproblem (the elastic QP if the normal one fails)
             self.fill_qp(exact && have_multipliers);
             report.iterations += 1;
-            let used = match self.solve_subproblem(&mut report, &mut faults, have_multipliers) {
-                Ok(used) => used,
-                Err(status) => {
-                    report.status = status;
-                    break;
-                }
-            };
+            let used =
+                match self.solve_subproblem(&mut report, &mut faults, have_multipliers, start) {
+                    Ok(used) => used,
+                    Err(status) => {
+                        report.status = status;
+                        break;
+                    }
+                };
             let elastic = used == QpUsed::Elastic;
             let zmax = self.take_qp_solution(used);
             have_multipliers = true;
@@ -868,33 +888,43 @@ impl SqpSolver {
         if report.iterations >= max_iterations {
             return Some(SqpStatus::IterationLimit);
         }
-        let over_budget = self
-            .settings
-            .time_budget
-            .is_some_and(|b| start.elapsed() >= b);
-        if over_budget || self.deadline.is_some_and(|d| Instant::now() >= d) {
+        if self.out_of_time(start) {
             return Some(SqpStatus::TimeLimit);
         }
         None
     }
 
+    /// Whether the solve begun at `start` has used up its time budget or passed the deadline.
+    fn out_of_time(&self, start: Instant) -> bool {
+        let over_budget = self
+            .settings
+            .time_budget
+            .is_some_and(|b| start.elapsed() >= b);
+        over_budget || self.deadline.is_some_and(|d| Instant::now() >= d)
+    }
+
     /// Solve the filled QP: the screened QP if it stands for the full one, else the full QP,
     /// and if that is infeasible or fails, the elastic QP. Which one solved it, or the stopping
-    /// status.
+    /// status. Out of time (see [`SqpSolver::out_of_time`]) after one of them, the next is not
+    /// started: [`SqpStatus::TimeLimit`].
     fn solve_subproblem(
         &mut self,
         report: &mut SqpReport,
         faults: &mut FaultCounter,
         have_multipliers: bool,
+        start: Instant,
     ) -> Result<QpUsed, SqpStatus> {
         let shortcuts = self.settings.screen_qp && faults.period == 0;
         let mut shortcut = Shortcut::Missed;
         if shortcuts && self.settings.active_set_qp && have_multipliers {
-            shortcut = self.solve_active_set(report);
+            shortcut = self.solve_active_set(report, start);
             if shortcut == Shortcut::Taken {
                 report.active_set_qps += 1;
                 return Ok(QpUsed::ActiveSet);
             }
+        }
+        if shortcut == Shortcut::Missed && self.out_of_time(start) {
+            return Err(SqpStatus::TimeLimit);
         }
         if shortcuts && shortcut == Shortcut::Missed {
             shortcut = self.screen(report);
@@ -905,6 +935,9 @@ impl SqpSolver {
         // a QP with a subset of the rows infeasible: so is the full QP
         if shortcut == Shortcut::Infeasible && !self.elastic_after_shortcut {
             return Err(SqpStatus::InfeasibleSubproblem);
+        }
+        if self.out_of_time(start) {
+            return Err(SqpStatus::TimeLimit);
         }
         let outcome = if shortcut == Shortcut::Infeasible {
             (QpOutcome::Infeasible, 0)
@@ -917,6 +950,9 @@ impl SqpSolver {
         match outcome.0 {
             QpOutcome::Solved => Ok(QpUsed::Normal),
             QpOutcome::Infeasible | QpOutcome::Failed => {
+                if self.out_of_time(start) {
+                    return Err(SqpStatus::TimeLimit);
+                }
                 copy_into_elastic(&self.qp, &mut self.eqp);
                 let o = if faults.next_fails() {
                     (QpOutcome::Failed, 0)
@@ -979,9 +1015,10 @@ impl SqpSolver {
     /// satisfies the KKT conditions of the full QP (every active row's multiplier `>= 0`, every
     /// other linearized row `c_r + A_r d <= 0`), so that it is the full QP's solution, and its
     /// own rows hold to [`ACTIVE_SET_RESIDUAL`]; otherwise the active set is updated up to
-    /// [`ACTIVE_SET_UPDATES`] times within the screened rows ([`SqpSolver::check_active_set`]).
+    /// [`ACTIVE_SET_UPDATES`] times within the screened rows ([`SqpSolver::check_active_set`]),
+    /// while the solve begun at `start` has time left.
     /// Missed without trying if a row predicted active is not one of the screened QP's.
-    fn solve_active_set(&mut self, report: &mut SqpReport) -> Shortcut {
+    fn solve_active_set(&mut self, report: &mut SqpReport, start: Instant) -> Shortcut {
         let threshold = self.active_threshold();
         if (self.lay.n_eq..self.lay.rows()).any(|r| self.z[r] > threshold && !self.screened.kept[r])
         {
@@ -1012,6 +1049,9 @@ impl SqpSolver {
             match self.check_active_set() {
                 ActiveSetCheck::Kkt => return Shortcut::Taken,
                 ActiveSetCheck::Update if update < ACTIVE_SET_UPDATES => {
+                    if self.out_of_time(start) {
+                        return Shortcut::Missed;
+                    }
                     outcome = self.solve_active_set_qp(report);
                 }
                 _ => return Shortcut::Missed,

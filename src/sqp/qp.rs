@@ -9,6 +9,9 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
 
 /// A sparse pattern built entry by entry; `perm[s]` is the CSC position of entry `s`.
 #[derive(Debug, Clone, Default)]
@@ -68,6 +71,64 @@ pub(super) struct Qp {
     pub(super) cones: Vec<SupportedConeT<f64>>,
     pub(super) solver: Option<DefaultSolver<f64>>,
     pub(super) settings: DefaultSettings<f64>,
+    /// The deadline its interior-point iterations stop at (shared with the other QPs of the
+    /// SQP solver; attached by [`attach_deadline`]).
+    pub(super) deadline: Option<QpDeadline>,
+}
+
+/// A wall-clock deadline shared by the QPs of one SQP solver: Clarabel's termination callback
+/// ends a QP's interior-point iterations when it has passed (status `CallbackTerminated`, a
+/// failed QP), so that a QP begun just before the end of a step's time budget does not run to
+/// its iteration cap. Stored as nanoseconds since `base` (`u64::MAX`: none), so that setting it
+/// allocates nothing.
+#[derive(Debug, Clone)]
+pub(super) struct QpDeadline {
+    base: Instant,
+    nanos: Arc<AtomicU64>,
+}
+
+impl QpDeadline {
+    pub(super) fn new() -> Self {
+        Self {
+            base: Instant::now(),
+            nanos: Arc::new(AtomicU64::new(u64::MAX)),
+        }
+    }
+
+    /// Set the deadline (`None`: no deadline).
+    pub(super) fn set(&self, deadline: Option<Instant>) {
+        let nanos = deadline.map_or(u64::MAX, |d| {
+            u64::try_from(d.saturating_duration_since(self.base).as_nanos()).unwrap_or(u64::MAX)
+        });
+        self.nanos.store(nanos, Ordering::Relaxed);
+    }
+
+    /// Nanoseconds from now to the deadline (negative once passed; infinite without one).
+    #[cfg(test)]
+    pub(super) fn nanos_left(&self) -> f64 {
+        match self.nanos.load(Ordering::Relaxed) {
+            u64::MAX => f64::INFINITY,
+            d => d as f64 - self.base.elapsed().as_nanos() as f64,
+        }
+    }
+
+    /// Install the deadline as `solver`'s termination callback (one allocation, at build).
+    fn install(&self, solver: &mut DefaultSolver<f64>) {
+        let (base, nanos) = (self.base, Arc::clone(&self.nanos));
+        solver.set_termination_callback(move |_| {
+            let d = nanos.load(Ordering::Relaxed);
+            d != u64::MAX && base.elapsed().as_nanos() >= u128::from(d)
+        });
+    }
+}
+
+/// Let `qp`'s interior-point iterations stop at `deadline` (now, if its solver is built, or
+/// when it is built).
+pub(super) fn attach_deadline(qp: &mut Qp, deadline: &QpDeadline) {
+    if let Some(solver) = qp.solver.as_mut() {
+        deadline.install(solver);
+    }
+    qp.deadline = Some(deadline.clone());
 }
 
 /// The screened QP: the normal QP without the rows that are rarely active in warm steps (g ∈ C,
@@ -130,6 +191,7 @@ impl Screened {
             ],
             solver: None,
             settings: full.settings.clone(),
+            deadline: None,
         };
         Self {
             qp,
@@ -198,6 +260,7 @@ impl ActiveSet {
             cones: vec![SupportedConeT::ZeroConeT(screened.qp.rows)],
             solver: None,
             settings: screened.qp.settings.clone(),
+            deadline: None,
         };
         // the solution is the initial point of Clarabel's iteration: refined, it meets the
         // tolerances at once (without refinement two more iterations); refined until the
@@ -300,7 +363,12 @@ pub(super) fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
         let p = qp_csc(&mut qp.p_pat, qp.n, qp.n, &qp.p_slots);
         let a = qp_csc(&mut qp.a_pat, qp.rows, qp.n, &qp.a_slots);
         match DefaultSolver::new(&p, &qp.q, &a, &qp.b, &qp.cones, qp.settings.clone()) {
-            Ok(s) => qp.solver = Some(s),
+            Ok(mut s) => {
+                if let Some(d) = qp.deadline.as_ref() {
+                    d.install(&mut s);
+                }
+                qp.solver = Some(s);
+            }
             Err(_) => return (QpOutcome::Failed, 0),
         }
     }
@@ -404,6 +472,7 @@ impl SqpSolver {
             cones,
             solver: None,
             settings: clarabel_settings(settings),
+            deadline: None,
         }
     }
 }

@@ -5,6 +5,7 @@ use super::*;
 use crate::controller::{Controller, ControllerSettings};
 use crate::ocp::OcpSpec;
 use std::f64::consts::{FRAC_PI_2, PI};
+use std::time::{Duration, Instant};
 
 /// Iterates along the Section VI closed loops (the plans of a converged controller), disturbed
 /// by seeded noise of size `sigma` so that the QP step is not zero.
@@ -53,7 +54,7 @@ fn active_set_qp_step_is_the_interior_point_step_of_the_full_qp() {
             solver.evaluate(true, exact);
             solver.fill_qp(exact);
             let mut report = SqpReport::not_run(0.0, 0.0);
-            let shortcut = solver.solve_active_set(&mut report);
+            let shortcut = solver.solve_active_set(&mut report, Instant::now());
             compared += 1;
             if shortcut != Shortcut::Taken {
                 continue;
@@ -252,4 +253,59 @@ fn duplicate_stop_ends_runs_that_reach_a_known_minimum_only() {
     solver.set_known_minima(&[], radius);
     solver.run(&x0, &guesses[1], None, cap, WarmMultipliers::Zero);
     assert!(!solver.stopped_as_duplicate());
+}
+
+/// The QP deadline (Clarabel's termination callback): a QP solved after it has passed stops at
+/// its first interior-point check, as a failure; without a deadline the same QP solves. The
+/// deadline of a run is the end of its time budget.
+#[test]
+fn qp_deadline_stops_the_interior_point_iterations() {
+    let ocp = Ocp::new(OcpSpec::paper(5)).unwrap();
+    let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+    let (x0, inputs, states) = loop_plans(5, 1e-3).swap_remove(3);
+    solver.run(&x0, &inputs, Some(&states), 1, WarmMultipliers::Zero);
+    solver.evaluate(true, true);
+    solver.fill_qp(true);
+    let (free, free_its) = solve_qp(&mut solver.qp);
+    assert_eq!(free, QpOutcome::Solved);
+    assert!(free_its >= 3, "{free_its} interior-point iterations");
+    solver.qp_deadline.set(Some(Instant::now()));
+    let (cut, cut_its) = solve_qp(&mut solver.qp);
+    assert_eq!(cut, QpOutcome::Failed);
+    assert_eq!(cut_its, 0);
+    let status = solver.qp.solver.as_ref().unwrap().solution.status;
+    assert_eq!(status, SolverStatus::CallbackTerminated);
+    // the elastic and the screened QP share it
+    copy_into_elastic(&solver.qp, &mut solver.eqp);
+    assert_eq!(solve_qp(&mut solver.eqp), (QpOutcome::Failed, 0));
+    solver.screened.fill_from(&solver.qp);
+    assert_eq!(solve_qp(&mut solver.screened.qp), (QpOutcome::Failed, 0));
+    solver.qp_deadline.set(None);
+    assert_eq!(solve_qp(&mut solver.qp), (free, free_its));
+    // a run sets it from its budget: a budget of a second leaves this QP alone
+    solver.settings.time_budget = Some(Duration::from_secs(1));
+    let rep = solver.run(&x0, &inputs, Some(&states), 1, WarmMultipliers::Zero);
+    assert!(rep.qp_iterations > 0 || rep.active_set_qps > 0);
+    let left = solver.qp_deadline.nanos_left();
+    assert!(left > 0.5e9 && left <= 1e9, "{left} ns left");
+}
+
+/// `set_settings` keeps the screened QP's own iteration cap (it used to reset it to the full
+/// QP's), and a new QP cap reaches every QP but the active-set one.
+#[test]
+fn set_settings_keeps_the_screened_cap() {
+    let ocp = Ocp::new(OcpSpec::paper(1)).unwrap();
+    let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+    let fresh = solver.screened.qp.settings.max_iter;
+    assert_eq!(fresh, SCREENED_MAX_ITERATIONS);
+    solver.set_settings(SqpSettings::default()).unwrap();
+    assert_eq!(solver.screened.qp.settings.max_iter, fresh);
+    let low = SqpSettings {
+        qp_max_iterations: 30,
+        ..SqpSettings::default()
+    };
+    solver.set_settings(low).unwrap();
+    assert_eq!(solver.screened.qp.settings.max_iter, 30);
+    assert_eq!(solver.qp.settings.max_iter, 30);
+    assert_eq!(solver.eqp.settings.max_iter, 30);
 }

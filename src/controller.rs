@@ -109,7 +109,8 @@ pub struct ControllerSettings {
     /// others).
     pub multistart_perturbation_iterations: usize,
     /// Duplicate radius of the perturbations' runs, as a fraction of the input bounds
-    /// (`0.5 omega_max d / 2` for `u1`, the largest turn rate of U∩D for `u2`): a run stops once
+    /// (`d omega_max / 2`, the largest speed of U, for `u1`; the largest turn rate of U∩D for
+    /// `u2`): a run stops once
     /// every one of its inputs lies this close to a minimum that a structured guess's run
     /// converged to (it would converge there too). `0` turns the test off; in `[0, 1]`.
     pub multistart_duplicate_radius: f64,
@@ -403,6 +404,10 @@ pub struct Controller {
     corr_u: Vec<Input>,
     corr_x: Vec<State>,
     have_corr: bool,
+    /// The input correction of the step before (to judge the smoothness of `corr_u`).
+    prev_corr_u: Vec<Input>,
+    /// Whether the last two input corrections agree (see [`CORRECTION_SMOOTHNESS`]).
+    corr_smooth: bool,
     /// The result of a warm step's SQP (terminal-corrected in real-time mode).
     result_u: Vec<Input>,
     /// Reused buffer of the Lemma 2 maneuvers of a warm step.
@@ -445,6 +450,8 @@ impl Controller {
             corr_u: vec![Input::zeros(); m],
             corr_x: vec![State::zeros(); m + 1],
             have_corr: false,
+            prev_corr_u: vec![Input::zeros(); m],
+            corr_smooth: false,
             maneuver_buf: Vec::with_capacity(MAX_MANEUVERS),
             result_u: vec![Input::zeros(); m],
             guess_u: vec![Input::zeros(); m],
@@ -486,6 +493,7 @@ impl Controller {
     pub fn reset(&mut self) {
         self.have_plan = false;
         self.have_corr = false;
+        self.corr_smooth = false;
         self.last = None;
     }
     /// Report of the last step.
@@ -813,7 +821,7 @@ impl Controller {
             .len()
             .saturating_sub(self.settings.multistart_perturbations);
         let cap = self.settings.multistart_iterations;
-        let mut runs = self.run_part(x, guesses, 0..structured, cap)?;
+        let mut runs = self.run_part(x, guesses, 0..structured, cap, &[], [0.0; 2])?;
         // the minima of the structured runs, for the duplicate test of the perturbations
         let mut minima = Vec::new();
         if self.settings.multistart_duplicate_radius > 0.0 {
@@ -833,28 +841,24 @@ impl Controller {
                 .max_turn_rate()
                 .min(uset.limit() / uset.track_width()),
         ];
-        self.solver.set_known_minima(&minima, radius);
-        for h in &mut self.helpers {
-            h.set_known_minima(&minima, radius);
-        }
         let cap = self.settings.multistart_perturbation_iterations;
-        let rest = self.run_part(x, guesses, structured..guesses.len(), cap);
-        self.solver.set_known_minima(&[], radius);
-        for h in &mut self.helpers {
-            h.set_known_minima(&[], radius);
-        }
+        let rest = self.run_part(x, guesses, structured..guesses.len(), cap, &minima, radius);
         runs.extend(rest?);
         Ok(runs)
     }
 
     /// The phase-1 runs of the guesses `part` with the iteration cap `cap`, on
-    /// `multistart_threads` threads (see [`Controller::phase_one`]).
+    /// `multistart_threads` threads, each run stopping as a duplicate within `radius` of one of
+    /// `minima` (see [`Controller::phase_one`]; every solver, the helpers created here included,
+    /// gets the same minima, and none keeps them afterwards).
     fn run_part(
         &mut self,
         x: &State,
         guesses: &[Vec<Input>],
         part: Range<usize>,
         cap: usize,
+        minima: &[Input],
+        radius: [f64; 2],
     ) -> Result<Vec<(usize, Result<StartRun>)>> {
         let parallel = std::thread::available_parallelism().map_or(1, |n| n.get());
         let threads = self
@@ -869,8 +873,10 @@ impl Controller {
             self.helpers
                 .push(SqpSolver::new(&self.ocp, self.settings.sqp)?);
         }
+        self.solver.set_known_minima(minima, radius);
         for h in &mut self.helpers {
             h.set_deadline(deadline);
+            h.set_known_minima(minima, radius);
         }
         // thread t runs the guesses lo + t, lo + t + threads, ...: the helpers on spawned
         // threads, the controller's own solver on this one (with one thread nothing is spawned)
@@ -898,6 +904,10 @@ impl Controller {
             }
             Ok(runs)
         })?;
+        self.solver.set_known_minima(&[], radius);
+        for h in &mut self.helpers {
+            h.set_known_minima(&[], radius);
+        }
         runs.sort_by_key(|(i, _)| *i);
         Ok(runs)
     }
@@ -1176,7 +1186,10 @@ impl Controller {
                 .model()
                 .rollout_into(pred, &self.base_u, &mut self.base_x);
         }
-        let predict = self.settings.warm_start_prediction && self.have_corr;
+        // a step that is not nominal adds the correction only if it is smooth (see
+        // `CORRECTION_SMOOTHNESS`)
+        let predict =
+            self.settings.warm_start_prediction && self.have_corr && (nominal || self.corr_smooth);
         self.guess_u.copy_from_slice(&self.base_u);
         self.guess_x.copy_from_slice(&self.base_x);
         if predict {
@@ -1231,10 +1244,24 @@ impl Controller {
         // the correction of this step (result minus the warm start's base) predicts the next
         // one (only from a converged solve; in real-time mode also from a corrected one-QP
         // result, with its rollout as the states)
+        let had_corr = self.have_corr;
+        if had_corr {
+            self.prev_corr_u.copy_from_slice(&self.corr_u);
+        }
         self.have_corr = use_sqp && acceptable;
+        self.corr_smooth = false;
         if self.have_corr {
             for k in 0..self.base_u.len() {
                 self.corr_u[k] = self.result_u[k] - self.base_u[k];
+            }
+            if had_corr {
+                let size = self.corr_u.iter().fold(0.0_f64, |m, c| m.max(c.amax()));
+                let change = self
+                    .corr_u
+                    .iter()
+                    .zip(&self.prev_corr_u)
+                    .fold(0.0_f64, |m, (a, b)| m.max((a - b).amax()));
+                self.corr_smooth = change <= CORRECTION_SMOOTHNESS * size;
             }
             let states = if corrected {
                 &self.trial_x[..]
@@ -1426,12 +1453,14 @@ impl Search {
     /// Whether `e` is admissible (to `tol`) and cheaper than the best candidate so far by more
     /// than the value accuracy of the SQP ([`CONTINUATION_COST_SLACK`] relative): of two minima
     /// that tie to that accuracy (mirror images, such as driving forward or backward around
-    /// the same obstacle-free path), the one found first stays, whatever rounding says.
+    /// the same obstacle-free path), the one found first stays, whatever rounding says. Purely
+    /// relative, so that near x* (values far below 1) a cheaper minimum still wins.
     fn better(&self, e: &SequenceEval) -> bool {
         admissible(e, self.tol)
-            && self.best.as_ref().is_none_or(|b| {
-                e.cost < b.eval.cost - CONTINUATION_COST_SLACK * b.eval.cost.abs().max(1.0)
-            })
+            && self
+                .best
+                .as_ref()
+                .is_none_or(|b| e.cost < b.eval.cost - CONTINUATION_COST_SLACK * b.eval.cost.abs())
     }
 
     /// Merge the phase-1 run of guess `i`: its result and the guess itself compete, and a run
@@ -1477,6 +1506,16 @@ impl Search {
 fn admissible(e: &SequenceEval, tol: f64) -> bool {
     e.inequality_violation <= SET_TOL && e.max_violation <= tol
 }
+
+/// A warm step that is not nominal (a measured state that is not the predicted one) adds the
+/// previous step's correction to its warm start only if that correction changed by at most
+/// this fraction of its size (max-norm over the inputs) since the step before. Along a smooth
+/// stretch of the loop the correction is systematic and brings the start close to the solution
+/// (steps at least 0.2 from x* under sigma = 1e-3 state noise: 2.3 SQP iterations at N = 1
+/// with it, 3.2 without); parked near x* under noise every step re-plans a small maneuver and
+/// the correction is as random as the noise, and adding it made 45 of 885 warm steps at N = 5
+/// run to the iteration cap (3 without it).
+pub(crate) const CORRECTION_SMOOTHNESS: f64 = 0.5;
 
 /// Unfinished multistart runs whose (multiple-shooting) violation is below this are continued.
 pub(crate) const UNFINISHED_MAX_VIOLATION: f64 = 1e-2;

@@ -370,12 +370,21 @@ fn multistart_threads_do_not_change_the_solution() {
         };
         let mut c1 = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
         let mut c2 = Controller::new(OcpSpec::paper(n), two).unwrap();
-        for _ in 0..6 {
-            let x = State::new(
-                -1.9 + 3.8 * next(),
-                -1.9 + 3.8 * next(),
-                -3.1 + 6.2 * next(),
-            );
+        // random states, and x* and a state beside it, where there are fewer structured
+        // guesses than threads (a helper thread then first runs in the perturbation part)
+        let target = *c1.ocp().target();
+        let mut states: Vec<State> = (0..6)
+            .map(|_| {
+                State::new(
+                    -1.9 + 3.8 * next(),
+                    -1.9 + 3.8 * next(),
+                    -3.1 + 6.2 * next(),
+                )
+            })
+            .collect();
+        states.push(target);
+        states.push(target + State::new(1e-3, -2e-3, 0.01));
+        for x in states {
             let a = c1.solve(&x).unwrap();
             let b = c2.solve(&x).unwrap();
             assert_eq!(a.cost.to_bits(), b.cost.to_bits(), "N={n} x={x:?}");

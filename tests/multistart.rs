@@ -144,3 +144,45 @@ fn multistart_settings_out_of_range_are_named() {
         }
     }
 }
+
+/// Near x* (values far below 1) the cold solve is no worse than the best converged run from any
+/// of its own initial guesses, to 1e-8 relative: the tie rule of the search is relative (an
+/// absolute 1e-8 kept minima up to 1.5e-7 relative above a cheaper one there).
+#[test]
+fn near_the_target_the_cold_solve_keeps_the_cheapest_minimum() {
+    let mut seed = 0x9e37_79b9_u64;
+    let mut next = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    for n in [1usize, 5] {
+        let mut c = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+        let ocp = c.ocp().clone();
+        let mut sqp = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+        let target = *ocp.target();
+        for _ in 0..12 {
+            let x = target + State::new(0.02 * next(), 0.02 * next(), 0.1 * next());
+            let sol = c.solve(&x).unwrap();
+            let mut best = f64::INFINITY;
+            for g in c.initial_guesses(&x).unwrap() {
+                let rep = sqp.solve(&x, &g, None).unwrap();
+                if rep.status != tmpc::SqpStatus::Converged {
+                    continue;
+                }
+                let (e, _) = ocp.evaluate(&x, sqp.inputs()).unwrap();
+                if e.max_violation <= 1e-7 && e.inequality_violation <= tmpc::SET_TOL {
+                    best = best.min(e.cost);
+                }
+            }
+            assert!(best.is_finite());
+            assert!(
+                sol.cost <= best * (1.0 + 1e-8),
+                "N={n} x={x:?}: cold solve {} above the best run {best} by {:.2e} relative",
+                sol.cost,
+                (sol.cost - best) / best
+            );
+        }
+    }
+}

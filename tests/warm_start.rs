@@ -226,3 +226,37 @@ fn a_slow_screened_qp_gives_way_to_the_full_qp() {
         "a warm step took {most} interior-point iterations"
     );
 }
+
+/// Under state noise, the correction is added to a re-anchored warm start only while it is
+/// smooth: near x*, where every step re-plans a small maneuver, it is as random as the noise.
+/// The noisy loops then need fewer SQP iterations with the prediction than without it (with
+/// the correction always added they needed more: 3.95 against 3.93 per step at N = 5), and
+/// fewer steps run to the warm iteration cap.
+#[test]
+fn noisy_steps_add_the_correction_only_while_it_is_smooth() {
+    for n in [1, 5] {
+        let stats = |prediction: bool| {
+            let settings = ControllerSettings {
+                warm_start_prediction: prediction,
+                ..ControllerSettings::default()
+            };
+            let reports = loops(n, settings, 1e-3);
+            let its: usize = reports.iter().map(|(_, r)| r.sqp.iterations).sum();
+            let capped = reports
+                .iter()
+                .filter(|(_, r)| r.sqp.status == tmpc::SqpStatus::IterationLimit)
+                .count();
+            (its as f64 / reports.len() as f64, capped)
+        };
+        let (with, capped_with) = stats(true);
+        let (without, capped_without) = stats(false);
+        assert!(
+            with <= 0.97 * without,
+            "N={n}: {with:.2} SQP iterations per noisy step with the prediction, {without:.2} without"
+        );
+        assert!(
+            capped_with <= capped_without + 2,
+            "N={n}: {capped_with} steps at the iteration cap with the prediction, {capped_without} without"
+        );
+    }
+}

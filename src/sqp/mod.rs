@@ -105,7 +105,8 @@ pub(crate) const SCREENED_MAX_ITERATIONS: u32 = 50;
 pub(crate) const ACTIVE_SET_UPDATES: usize = 10;
 
 /// Largest iteration cap ([`SqpSettings::max_iterations`], and the caps of
-/// [`crate::ControllerSettings`]: `multistart_iterations`, `warm_max_iterations`).
+/// [`crate::ControllerSettings`]: `multistart_iterations`, `multistart_perturbation_iterations`,
+/// `warm_max_iterations`).
 pub const MAX_ITERATIONS: usize = 100_000;
 
 /// How many times the augmentation weight `mu` is raised (x100) before falling back.
@@ -130,10 +131,11 @@ pub struct SqpSettings {
     /// every SQP run of the step stops when the step's budget is used up, and the best
     /// admissible sequence so far (at worst the certified candidate or guess (24)) is applied.
     /// The budget is checked before every SQP iteration and before each QP of an iteration (the
-    /// full QP after a missed shortcut, the elastic QP after a failed full QP), and it is each
-    /// interior-point QP's time limit (Clarabel's `time_limit`): a step overruns it by at most
-    /// one QP's last interior-point iteration (or one active-set solve), one evaluation and the
-    /// rollouts of the candidates. Must be at least 1 ns.
+    /// full QP after a missed shortcut, the elastic QP after a failed full QP), between the
+    /// active-set updates, and at every interior-point iteration of a QP (Clarabel's
+    /// termination callback): a step overruns it by at most one interior-point iteration or
+    /// active-set solve, the line search of that SQP iteration (usually one or two merit
+    /// evaluations) and the rollouts of the candidates. Must be at least 1 ns.
     pub time_budget: Option<Duration>,
     /// Hessian approximation.
     pub hessian: HessianMode,
@@ -775,6 +777,13 @@ impl SqpSolver {
                 report.status = status;
                 break;
             }
+            if report.iterations > 0 && self.near_known_minimum() {
+                // a duplicate of a minimum found before: the run stops unfinished (the report
+                // is that of the iterate it stops at)
+                self.stopped_as_duplicate = true;
+                report.status = SqpStatus::IterationLimit;
+                break;
+            }
             // QP subproblem (the elastic QP if the normal one fails)
             self.fill_qp(exact && have_multipliers);
             report.iterations += 1;
@@ -813,12 +822,6 @@ impl SqpSolver {
                 );
             }
             self.w.copy_from_slice(&self.w_trial);
-            if self.near_known_minimum() {
-                // a duplicate of a minimum found before: the run stops unfinished
-                self.stopped_as_duplicate = true;
-                report.status = SqpStatus::IterationLimit;
-                break;
-            }
         }
         self.have_z_corr = warm_multipliers && report.status == SqpStatus::Converged;
         if self.have_z_corr {

@@ -83,7 +83,10 @@ def test_an_error_without_a_loop_has_no_loop_attributes() -> None:
 # --- Ctrl-C -------------------------------------------------------------------------------------
 
 INTERRUPTED = """
-import sys, time
+import signal, sys, time
+# Python installs its KeyboardInterrupt handler only if SIGINT is not ignored at startup; a
+# child of a background job inherits an ignored SIGINT (POSIX shells), so install it here
+signal.signal(signal.SIGINT, signal.default_int_handler)
 ctrl = mk()
 ctrl.step([0.0, 0.0, 0.0])  # warm caches before the timed part
 print("ready", flush=True)

@@ -966,20 +966,7 @@ impl Controller {
             }
             g.copy_from_slice(&base);
             g.swap(k, k + 1);
-            let rep = self.solver.run(
-                x,
-                &g,
-                None,
-                self.settings.sqp.max_iterations,
-                WarmMultipliers::Zero,
-            );
-            search.total_iterations += rep.iterations;
-            let e = self
-                .ocp
-                .rollout_eval(x, self.solver.inputs(), &mut self.trial_x);
-            if search.better(&e) {
-                search.best = Some(Candidate::run(e, self.solver.inputs(), rep));
-            }
+            self.resolve_from(x, &g, search);
         }
     }
 
@@ -1002,20 +989,26 @@ impl Controller {
             }
             let mut g = base.clone();
             rng.perturb(&mut g, s1, s2, turn);
-            let rep = self.solver.run(
-                x,
-                &g,
-                None,
-                self.settings.sqp.max_iterations,
-                WarmMultipliers::Zero,
-            );
-            search.total_iterations += rep.iterations;
-            let e = self
-                .ocp
-                .rollout_eval(x, self.solver.inputs(), &mut self.trial_x);
-            if search.better(&e) {
-                search.best = Some(Candidate::run(e, self.solver.inputs(), rep));
-            }
+            self.resolve_from(x, &g, search);
+        }
+    }
+
+    /// One polishing solve: the SQP from `guess` with `sqp.max_iterations`; its result replaces
+    /// the best if it is better ([`Search::better`]).
+    fn resolve_from(&mut self, x: &State, guess: &[Input], search: &mut Search) {
+        let rep = self.solver.run(
+            x,
+            guess,
+            None,
+            self.settings.sqp.max_iterations,
+            WarmMultipliers::Zero,
+        );
+        search.total_iterations += rep.iterations;
+        let e = self
+            .ocp
+            .rollout_eval(x, self.solver.inputs(), &mut self.trial_x);
+        if search.better(&e) {
+            search.best = Some(Candidate::run(e, self.solver.inputs(), rep));
         }
     }
 

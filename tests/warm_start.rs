@@ -189,18 +189,7 @@ fn a_slow_screened_qp_gives_way_to_the_full_qp() {
     // under Gaussian state noise of 1e-2 (the seeded source of examples/warm_step_stats.rs) a
     // screened QP (a shortcut) ran to Clarabel's cap of 200 iterations before the full QP was
     // solved (210 interior-point iterations in one warm step at N = 5); it is dropped after 50
-    let mut seed: u64 = 0x5eed;
-    let mut normal = move || {
-        let mut next = || {
-            seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = seed;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            (((z ^ (z >> 31)) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-        };
-        let (a, b) = (next(), next());
-        (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
-    };
+    let mut normal = common::normal_source(0x5eed);
     let sigma = 1e-2;
     let mut ctrl = Controller::new(OcpSpec::paper(5), ControllerSettings::default()).unwrap();
     let mut most = 0;

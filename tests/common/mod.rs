@@ -1,5 +1,5 @@
 //! Fixtures shared by the Rust integration tests (`mod common;` in each test file that uses
-//! them): test workspaces and the starts of Section VI.
+//! them): test workspaces, the starts of Section VI and a seeded normal source.
 #![allow(dead_code)]
 
 use nalgebra::Vector2;
@@ -45,4 +45,20 @@ pub fn fuzz_cases() -> u32 {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(64)
+}
+
+/// A seeded standard normal (SplitMix64 and Box-Muller): the noise source of
+/// `examples/warm_step_stats.rs`, so that a test sees the same noisy loops as the example.
+pub fn normal_source(mut seed: u64) -> impl FnMut() -> f64 {
+    move || {
+        let mut next = || {
+            seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = seed;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            (((z ^ (z >> 31)) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        };
+        let (a, b) = (next(), next());
+        (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos()
+    }
 }

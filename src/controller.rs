@@ -9,13 +9,17 @@
 //! * [`Controller::step`] returns `mu(x) = u*_0`. The *certified candidate* is the previous
 //!   sequence shifted by one step with the split of the proof of Theorem 6 (if `u_N ∉ U` it is
 //!   replaced by `alpha u_N`, `(1 - alpha) u_N` with `alpha u_N ∈ ∂U`), rolled out from the
-//!   measured state, if that is admissible; otherwise, and whenever the measured state is not
-//!   the predicted one (within [`ControllerSettings::nominal_tolerance`]), the cheapest
-//!   admissible of it and the Lemma 2 guesses (24) from the measured state, one of which always
-//!   exists (Lemma 2). The SQP is warm-started from the candidate; its result is applied only
-//!   if it is admissible and not more expensive than the candidate, otherwise the candidate is
-//!   applied. So an admissible input is returned for every state in X∩E, and at nominal steps
-//!   `V(x_{k+1}) <= cost(candidate)`.
+//!   measured state, if that is an admissible continuation (below; if only its end misses x*,
+//!   its four terminal inputs are first corrected by Gauss–Newton, [`crate::Ocp`]'s terminal
+//!   correction, as a measured state off the predicted one carries the maneuver off x*);
+//!   otherwise, and whenever the measured state is not the predicted one (within
+//!   [`ControllerSettings::nominal_tolerance`]), the cheapest of it and the admissible Lemma 2
+//!   guesses (24) from the measured state, one of which always exists (Lemma 2). The SQP is
+//!   warm-started from the shift (re-anchored at the measured state when that is not the
+//!   predicted one); its result is applied only if it is admissible (at a step that is not
+//!   nominal: an admissible continuation) and not more expensive than the candidate, otherwise
+//!   the candidate is applied. So an admissible input is returned for every state in X∩E, and
+//!   at nominal steps `V(x_{k+1}) <= cost(candidate)`.
 //! * Remark 3: a heading outside E is brought into E by a shift of `2 pi j` (the robot's pose is
 //!   the same); reported in [`StepReport::heading_shift`]. Can be turned off.
 //!
@@ -28,19 +32,32 @@
 //! then lie in `C ⊖ disk` (its disk in C) to `TARGET_TOL`, and measured states are projected
 //! onto `C ⊖ disk`. For `rho = 0` nothing changes.
 //!
-//! Every applied sequence is *admissible*: rolled out with the exact model from the state the
+//! A sequence is *admissible* when, rolled out with the exact model from the state the
 //! controller plans from, its inputs lie in U∩D (D only for the four terminal steps), every
 //! `g(x_k, u_k)` and every state `x_1 .. x_{N+4}` lies in X∩E, all to [`SET_TOL`] (1e-9, in
 //! metres, radians or the units of the input constraint), and `|x_{N+4} - x*|∞ <=`
-//! [`ControllerSettings::accept_tolerance`] (1e-7). The links:
-//! 1. *Between samples*: `x_k`, `x_{k+1}` and `g` lie within `SET_TOL` of C, so the triangle of
-//!    Lemma 1, and with it the arc, lies in the convex set `{p : a_i.p <= b_i + SET_TOL}`.
+//! [`ControllerSettings::accept_tolerance`] (1e-7). It is an *admissible continuation* when its
+//! first step (`u_0`, `g(x_0, u_0)`, `x_1`: what the robot drives now) holds to `SET_TOL` and
+//! the rest of it (inequalities and the terminal equality) to `accept_tolerance`. The cold
+//! solve, the guesses (24) and the SQP's result at a nominal step must be admissible; the
+//! shifted candidate and the SQP's result at a step that is not nominal must be admissible
+//! continuations. A measured state `d` off the predicted one moves a plan that runs along a
+//! wall over it by about `d` times the distance still to travel: a strict test threw such a
+//! shift away for the guess (24) (the value doubles, the robot stands still for `N` steps) at
+//! offsets of 1e-9 (`tests/disturbed_edges.rs`). The links:
+//! 1. *Between samples*: `x_k`, `x_{k+1}` and `g` of the applied first step lie within
+//!    `SET_TOL` of C (admissible or a continuation), so the triangle of Lemma 1, and with it
+//!    the arc the robot drives, lies in the convex set `{p : a_i.p <= b_i + SET_TOL}`.
 //! 2. *The next state* is the plan's `x_1`, within `SET_TOL` of X∩E; a measured state within
 //!    `SET_TOL` is used as it is, so the loop of the exact model is always accepted.
 //! 3. *The continuation*: the shifted plan's states are the old plan's `x_2 .. x_{N+4}` (and
-//!    points on its arcs for the split of Theorem 6); because `x_{N+4}` itself is checked
-//!    against X∩E, a plan that ends slightly off a target on an edge or at a vertex of C is
-//!    never applied, and the shift stays within `SET_TOL`. The shift is checked again anyway.
+//!    points on its arcs for the split of Theorem 6); at a step whose measured state is the
+//!    predicted one, the shift of an admissible plan is admissible (`x_{N+4}` itself is checked
+//!    against X∩E, so a plan that ends slightly off a target on an edge or at a vertex of C is
+//!    never applied), which is what Theorem 6 needs. The shift is checked at every step, and
+//!    only as a continuation: the first step it would drive to `SET_TOL`, the rest to
+//!    `accept_tolerance`; a shift whose first step leaves C (the robot on a wall, the offset
+//!    pointing out of it) is not a candidate.
 //! 4. *Guess (24) always exists*: the robot stays at the measured state (within `SET_TOL`) and
 //!    a Lemma 2 maneuver, checked to `SET_TOL`, ends at x* up to rounding; the target must lie in
 //!    C to [`crate::TARGET_TOL`] = `SET_TOL / 2`, which leaves the other half for that rounding.
@@ -292,6 +309,9 @@ pub const MAX_MULTISTART_THREADS: usize = 64;
 /// Gauss–Newton steps of the terminal correction of the real-time mode
 /// ([`ControllerSettings::real_time`]).
 pub const REAL_TIME_CORRECTIONS: usize = 3;
+
+/// Gauss-Newton steps of the terminal repair of a shifted candidate.
+const TERMINAL_CORRECTIONS: usize = 3;
 
 /// Largest [`ControllerSettings::accept_tolerance`]: an applied plan ends within this max-norm
 /// distance of x* (beyond it the terminal equality (15c) would mean little).
@@ -1041,15 +1061,41 @@ impl Controller {
 
     /// The certified candidate of a warm step from `xs` (in the OCP frame) into
     /// `cand_u`/`cand_x`: the previous plan shifted with the split of Theorem 6 and rolled out
-    /// from `xs`, if it is admissible (checked at every step: a measured state that differs from
-    /// the predicted one, or a plan that ends slightly off x*, can make it inadmissible);
-    /// otherwise, and at steps that are not nominal, the cheapest admissible of it and the
-    /// Lemma 2 guesses (24) from `xs`. Lemma 2 guarantees a guess for every `xs` in X∩E.
+    /// from `xs`, if it is an admissible continuation (checked at every step: a measured state
+    /// that differs from the predicted one, or a plan that ends slightly off x*, can make it
+    /// fail; if only its end misses x*, its terminal inputs are corrected first); otherwise,
+    /// and at steps that are not nominal, the cheapest of it and the admissible Lemma 2 guesses
+    /// (24) from `xs`. Lemma 2 guarantees a guess for every `xs` in X∩E. At a nominal step the
+    /// shift (corrected or not, a continuation or not) is also the SQP's warm start, in
+    /// `base_u`/`base_x`: it is closer to the solution than a guess (24).
     fn certified_candidate(&mut self, xs: &State, nominal: bool) -> Result<SequenceEval> {
         let tol = self.settings.accept_tolerance;
         self.shift_plan();
-        let shifted = self.ocp.rollout_eval(xs, &self.cand_u, &mut self.cand_x);
-        let mut best = admissible(&shifted, tol).then_some(shifted);
+        let mut shifted = self.ocp.rollout_eval(xs, &self.cand_u, &mut self.cand_x);
+        if !admissible_continuation(&shifted, tol) && shifted.inequality_violation <= tol {
+            // only the terminal equality fails: a measured state off the predicted one carries
+            // the maneuver off x*; put it back (Gauss-Newton on the four terminal inputs)
+            self.guess_u.copy_from_slice(&self.cand_u);
+            if self.ocp.correct_terminal(
+                xs,
+                &mut self.guess_u,
+                &mut self.trial_x,
+                TERMINAL_CORRECTIONS,
+            ) {
+                let e = self.ocp.rollout_eval(xs, &self.guess_u, &mut self.trial_x);
+                if admissible_continuation(&e, tol) {
+                    self.cand_u.copy_from_slice(&self.guess_u);
+                    self.cand_x.copy_from_slice(&self.trial_x);
+                    shifted = e;
+                }
+            }
+        }
+        if nominal {
+            // the warm start of a nominal step is the shift, admissible or not
+            self.base_u.copy_from_slice(&self.cand_u);
+            self.base_x.copy_from_slice(&self.cand_x);
+        }
+        let mut best = admissible_continuation(&shifted, tol).then_some(shifted);
         if nominal && best.is_some() {
             return Ok(shifted);
         }
@@ -1155,8 +1201,8 @@ impl Controller {
 
     /// The warm SQP solve of a step from `xs`, `pred` being the state the plan predicted.
     ///
-    /// Nominal: from the candidate plus the previous step's correction (the predicted warm
-    /// start). Otherwise re-anchored at the measured state as a multiple-shooting start: the
+    /// Nominal: from the shift (`base_u`/`base_x`, set by [`Controller::certified_candidate`])
+    /// plus the previous step's correction (the predicted warm start). Otherwise re-anchored at the measured state as a multiple-shooting start: the
     /// previous plan's inputs shifted as in Theorem 6 with the states they predict (their
     /// rollout from `pred`), plus the previous correction, and `x_0 = xs`. Only the first
     /// defect carries the disturbance; a rollout from `xs` instead would carry it, amplified,
@@ -1168,10 +1214,7 @@ impl Controller {
         } else {
             self.settings.warm_max_iterations
         };
-        if nominal {
-            self.base_u.copy_from_slice(&self.cand_u);
-            self.base_x.copy_from_slice(&self.cand_x);
-        } else {
+        if !nominal {
             let mut b = std::mem::take(&mut self.base_u);
             self.shift_plan_into(&mut b);
             self.base_u = b;
@@ -1232,8 +1275,12 @@ impl Controller {
             );
         let e = self.ocp.rollout_eval(xs, &self.result_u, &mut self.trial_x);
         let acceptable = rep.status == SqpStatus::Converged || corrected;
-        let use_sqp = admissible(&e, self.settings.accept_tolerance)
-            && (e.cost < cand.cost || (acceptable && e.cost <= cand.cost));
+        let fits = if nominal {
+            admissible(&e, self.settings.accept_tolerance)
+        } else {
+            admissible_continuation(&e, self.settings.accept_tolerance)
+        };
+        let use_sqp = fits && (e.cost < cand.cost || (acceptable && e.cost <= cand.cost));
         // the correction of this step (result minus the warm start's base) predicts the next
         // one (only from a converged solve; in real-time mode also from a corrected one-QP
         // result, with its rollout as the states)
@@ -1498,6 +1545,13 @@ impl Search {
 /// against, and the terminal equality holds to `tol` (the accept tolerance).
 fn admissible(e: &SequenceEval, tol: f64) -> bool {
     e.inequality_violation <= SET_TOL && e.max_violation <= tol
+}
+
+/// Admissible as the continuation of a plan from a measured state: the first step (what the
+/// robot drives now) to [`SET_TOL`], the rest of the plan and the terminal equality to `tol`
+/// (`accept_tolerance`).
+fn admissible_continuation(e: &SequenceEval, tol: f64) -> bool {
+    e.first_step_violation <= SET_TOL && e.max_violation <= tol
 }
 
 /// A warm step that is not nominal (a measured state that is not the predicted one) adds the

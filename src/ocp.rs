@@ -175,6 +175,9 @@ pub struct SequenceEval {
     /// Largest violation of the inequality constraints alone (input sets, X∩E, g ∈ C): what
     /// the applied trajectory itself would violate.
     pub inequality_violation: f64,
+    /// The same for the first step alone (`u_0`, `g(x_0, u_0)` and `x_1`): what the robot
+    /// drives if the sequence is applied now.
+    pub first_step_violation: f64,
 }
 
 impl Ocp {
@@ -406,12 +409,16 @@ impl Ocp {
         states[0] = *x0;
         let mut cost = 0.0;
         let mut viol: f64 = 0.0;
+        let mut first: f64 = 0.0;
         for (k, u) in inputs.iter().enumerate() {
             let x = states[k];
             cost += self.cost.value(&x, u, self.stage_kind(k));
             viol = viol.max(self.step_violation(k, &x, u));
             states[k + 1] = self.model.f(&x, u);
             viol = viol.max(self.state_violation(&states[k + 1]));
+            if k == 0 {
+                first = viol;
+            }
         }
         let terminal = (states[inputs.len()] - self.spec.target).amax();
         if !cost.is_finite() {
@@ -419,11 +426,13 @@ impl Ocp {
             // that every comparison of costs ranks it last
             cost = f64::INFINITY;
             viol = f64::INFINITY;
+            first = f64::INFINITY;
         }
         SequenceEval {
             cost,
             max_violation: viol.max(terminal),
             inequality_violation: viol,
+            first_step_violation: first,
         }
     }
 

@@ -111,12 +111,26 @@ fn a_disturbance_below_the_nominal_tolerance_of_old_never_applies_an_inadmissibl
             rep.max_violation <= c.settings().accept_tolerance,
             "k={k}: {rep:?}"
         );
-        // the plan the controller applies is admissible from the state it planned from
-        let (_, plan) = c.plan().unwrap();
-        for s in plan {
+        // the plan the controller applies is admissible from the state it planned from: every
+        // state to SET_TOL along the undisturbed loop; from the disturbed step on an admissible
+        // continuation (its first step, the arc the robot drives, to SET_TOL; the rest to
+        // accept_tolerance: a shift of a continuation is a continuation)
+        let (inputs, plan) = c.plan().unwrap();
+        let ws = c.ocp().workspace();
+        let rest = if k < 48 {
+            SET_TOL
+        } else {
+            c.settings().accept_tolerance
+        };
+        for (j, s) in plan.iter().enumerate() {
+            let tol = if j <= 1 { SET_TOL } else { rest };
+            assert!(ws.max_constraint(&s.xy()) <= tol, "k={k}, state {j}");
+        }
+        for i in 0..=64 {
+            let p = xi(model.dt() * i as f64 / 64.0, &plan[0], &inputs[0]);
             assert!(
-                c.ocp().workspace().max_constraint(&s.xy()) <= SET_TOL,
-                "k={k}"
+                ws.max_constraint(&p.xy()) <= SET_TOL,
+                "k={k}: the first arc"
             );
         }
         if k == 48 {

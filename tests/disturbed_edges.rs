@@ -1,0 +1,286 @@
+//! Targets at the corners of the box of Section VI, measured states a little off the true ones
+//! (seeded offsets of Euclidean norm 1e-9 … 1e-7 in a random direction of (x1, x2, x3), as the
+//! edges study's `random` disturbance). The plans of such targets run along the walls, so a
+//! measured state off the prediction moves the shifted plan over a wall by about the offset
+//! times its lever (metres of travel): 1e-9 of heading puts a plan that ends 3 m away 3e-9
+//! outside C.
+//!
+//! What must hold at every step (the continuation rule of the certified candidate):
+//! - the first step of the applied plan (what the robot drives) stays in C, U and D to
+//!   `SET_TOL`, checked densely along the arc from the measured state;
+//! - the rest of the applied plan lies in C to `accept_tolerance`, and it ends at x* to
+//!   `accept_tolerance`;
+//! - and the robot does not throw its plan away for such an offset: in at most one of the 24
+//!   loops does the value of a step rise above the previous one by more than 1e-6 relative,
+//!   and in at most one is the robot farther than 1e-3 from x* after 80 steps. The build before this rule took the
+//!   guess (24) whenever the shifted plan left C anywhere by more than `SET_TOL` (the value
+//!   doubles and the robot stands still for N steps): 10, 5 and 15 of the 24 loops here (N = 1
+//!   and 3 with offsets of 1e-9, N = 5 with 1e-8). A jump is still possible where the first step of the shift itself leaves C (the
+//!   robot is on a wall and the offset points out of it) and the SQP does not converge within
+//!   its warm cap: then the robot stops, as it must. And a robot parked within a few 1e-7 of
+//!   x* whose plan no longer ends at x* to `accept_tolerance` can still re-park (the guess (24)
+//!   from there turns on the spot twice; a small maneuver would be cheaper): one loop at N = 5
+//!   with offsets of 1e-8, as before the rule.
+
+use std::f64::consts::PI;
+use tmpc::{xi, Controller, ControllerSettings, OcpSpec, State, StepPath, Workspace};
+
+/// Membership tolerance of C, U, D for the driven step (the core's `SET_TOL`).
+const SET_TOL: f64 = 1e-9;
+/// Sub-intervals per sampling period of the dense check of the first arc.
+const DENSE: usize = 64;
+
+/// A seeded uniform source (SplitMix64).
+struct Uniform(u64);
+
+impl Uniform {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        (((z ^ (z >> 31)) >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+
+    fn normal(&mut self) -> f64 {
+        let (a, b) = (self.next(), self.next());
+        (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos()
+    }
+
+    /// An offset of Euclidean norm `level` in a uniformly random direction of R^3.
+    fn offset(&mut self, level: f64) -> State {
+        let v = State::new(self.normal(), self.normal(), self.normal());
+        v * (level / v.norm())
+    }
+}
+
+/// The 24 corner targets of the edges study: each corner of the box, headings along the outward
+/// diagonal, into either wall, along either wall and along the inward diagonal.
+fn corner_targets() -> Vec<State> {
+    let mut out = Vec::new();
+    for (cx, cy, d) in [
+        (2.0, 2.0, 0.25 * PI),
+        (-2.0, 2.0, 0.75 * PI),
+        (-2.0, -2.0, -0.75 * PI),
+        (2.0, -2.0, -0.25 * PI),
+    ] {
+        for off in [0.0, -0.25 * PI, 0.25 * PI, 0.75 * PI, -0.75 * PI, PI] {
+            let h = (d + off + PI).rem_euclid(2.0 * PI) - PI;
+            out.push(State::new(cx, cy, h));
+        }
+    }
+    out
+}
+
+struct Outcome {
+    /// Steps whose value rose above the previous step's by more than 1e-6 relative (with the
+    /// previous value above 1e-3: at x* the value function is not Lipschitz, and an offset of
+    /// 1e-7 there may raise a value of 1e-7 to 1e-5).
+    jumps: usize,
+    final_error: f64,
+    fallbacks: usize,
+}
+
+/// One closed loop of 80 steps: the true state follows the exact model, the controller is given
+/// it plus an offset of norm `level`; checks the continuation rule at every step.
+fn disturbed_loop(ctrl: &mut Controller, x0: State, level: f64, seed: u64) -> Outcome {
+    ctrl.reset();
+    let ocp = ctrl.ocp();
+    let ws: Workspace = ocp.workspace().clone();
+    let model = *ocp.model();
+    let u_set = *ocp.input_set();
+    let d_set = *ocp.turn_rate_set();
+    let target = *ocp.target();
+    let accept = ctrl.settings().accept_tolerance;
+    let dt = model.dt();
+    let mut rng = Uniform(seed);
+    let mut x = x0;
+    let mut prev = f64::INFINITY;
+    let mut out = Outcome {
+        jumps: 0,
+        final_error: 0.0,
+        fallbacks: 0,
+    };
+    for k in 0..80 {
+        let m = x + rng.offset(level);
+        let rep = ctrl
+            .step_report(&m)
+            .unwrap_or_else(|e| panic!("step {k} at {m:?}: {e}"));
+        let u = rep.input;
+        assert!(
+            u_set.contains(&u, SET_TOL) && d_set.contains(&u, SET_TOL),
+            "step {k}: u = {u:?} outside U∩D"
+        );
+        // the first arc from the state the controller planned from: the measured one, moved
+        // onto C if it lies outside by more than SET_TOL
+        let mut from = m;
+        if ws.max_constraint(&m.xy()) > SET_TOL {
+            let p = ws.nearest_point(&m.xy());
+            from = State::new(p[0], p[1], m[2]);
+        }
+        assert!((from - m).amax() <= rep.projection.max(0.0) + 1e-15);
+        for i in 0..=DENSE {
+            let p = xi(dt * i as f64 / DENSE as f64, &from, &u);
+            let v = ws.max_constraint(&p.xy());
+            assert!(v <= SET_TOL, "step {k}: the first arc leaves C by {v:e}");
+        }
+        let (_, states) = ctrl.plan().expect("a plan after a step");
+        for (j, s) in states.iter().enumerate() {
+            let v = ws.max_constraint(&s.xy());
+            assert!(
+                v <= accept,
+                "step {k}: state {j} of the plan is {v:e} outside C"
+            );
+        }
+        let end = (states[states.len() - 1] - target).amax();
+        assert!(end <= accept, "step {k}: the plan ends {end:e} from x*");
+        if k > 0 && prev > 1e-3 && rep.value > prev + 1e-6 * prev.max(1.0) {
+            out.jumps += 1;
+        }
+        out.fallbacks += usize::from(rep.path == StepPath::Fallback);
+        prev = rep.value;
+        x = model.f(&x, &u);
+    }
+    out.final_error = (x - target).amax();
+    out
+}
+
+fn corner_controller(target: State, n: usize) -> Controller {
+    let spec = OcpSpec {
+        target,
+        ..OcpSpec::paper(n)
+    };
+    let settings = ControllerSettings {
+        state_tolerance: 1e-6,
+        ..ControllerSettings::default()
+    };
+    Controller::new(spec, settings).expect("a valid controller")
+}
+
+/// Loops to every corner target from a seeded start inside the box.
+fn corner_loops(n: usize, level: f64) -> Vec<(State, State, Outcome)> {
+    let mut starts = Uniform(0x51a7 + n as u64);
+    corner_targets()
+        .into_iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let x0 = State::new(
+                -1.9 + 3.8 * starts.next(),
+                -1.9 + 3.8 * starts.next(),
+                t[2] + PI * (2.0 * starts.next() - 1.0),
+            );
+            let mut ctrl = corner_controller(t, n);
+            let o = disturbed_loop(&mut ctrl, x0, level, 0xd15 ^ (i as u64) << 8);
+            (t, x0, o)
+        })
+        .collect()
+}
+
+fn check(n: usize, level: f64) {
+    let loops = corner_loops(n, level);
+    let jumps: Vec<_> = loops
+        .iter()
+        .filter(|(_, _, o)| o.jumps > 0)
+        .map(|(t, x0, o)| format!("target {t:?} from {x0:?}: {} jumps", o.jumps))
+        .collect();
+    assert!(jumps.len() <= 1, "N = {n}, offsets {level:e}: {jumps:#?}");
+    let far: Vec<_> = loops
+        .iter()
+        .filter(|(_, _, o)| o.final_error > 1e-3)
+        .map(|(t, x0, o)| {
+            format!(
+                "target {t:?} from {x0:?}: {:e} from x* after 80 steps ({} fallbacks)",
+                o.final_error, o.fallbacks
+            )
+        })
+        .collect();
+    assert!(far.len() <= 1, "N = {n}, offsets {level:e}: {far:#?}");
+}
+
+#[test]
+fn offsets_of_1e_9_keep_the_plan_at_n1() {
+    check(1, 1e-9);
+}
+
+#[test]
+fn offsets_of_1e_9_keep_the_plan_at_n3() {
+    check(3, 1e-9);
+}
+
+#[test]
+fn offsets_of_1e_8_keep_the_plan_at_n5() {
+    check(5, 1e-8);
+}
+
+/// A measured state 1e-7 of heading off the prediction (a non-nominal step) carries the shifted
+/// plan's end off x* by more than `accept_tolerance` (the lever is the distance still to go).
+/// The certified candidate is then the shift with its four terminal inputs corrected
+/// (Gauss–Newton, `Ocp::correct_terminal`), which costs about what the shift costs, and not the
+/// cheapest guess (24), which stops the robot for N steps and costs much more (the build before
+/// the repair took it).
+#[test]
+fn a_shift_carried_off_x_star_by_a_measured_offset_is_put_back() {
+    let n = 5;
+    let mut ctrl = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+    let ocp = ctrl.ocp().clone();
+    let x0 = State::new(-1.5, 1.5, 0.5 * PI);
+    let mut x = x0;
+    for _ in 0..6 {
+        let u = ctrl.step(&x).unwrap();
+        x = ocp.model().f(&x, &u);
+    }
+    let (inputs, _) = ctrl.plan().unwrap();
+    // the shift of Theorem 6 of the current plan, from the state measured 1e-7 off in heading
+    let un = inputs[n];
+    let shift: Vec<_> = if ocp.input_set().contains(&un, SET_TOL) {
+        let mut s = inputs[1..].to_vec();
+        s.push(tmpc::Input::zeros());
+        s
+    } else {
+        // (u_1, ..., u_{N-1}, alpha u_N, (1 - alpha) u_N, u_{N+1}, ..., u_{N+3})
+        let alpha = ocp.input_set().boundary_scaling(&un).unwrap();
+        let mut s = inputs[1..n].to_vec();
+        s.extend([un * alpha, un * (1.0 - alpha)]);
+        s.extend_from_slice(&inputs[n + 1..]);
+        s
+    };
+    let measured = x + State::new(0.0, 0.0, 1e-7);
+    let (plain, _) = ocp.evaluate(&measured, &shift).unwrap();
+    let accept = ctrl.settings().accept_tolerance;
+    assert!(
+        plain.max_violation > accept && plain.inequality_violation <= SET_TOL,
+        "bad test: the plain shift must miss x* only ({plain:?})"
+    );
+    // the cheapest guess (24) from the measured state, computed independently
+    let ms = tmpc::maneuvers(
+        &measured,
+        ocp.target(),
+        ocp.model().dt(),
+        ocp.turn_rate_set(),
+        ocp.workspace(),
+    )
+    .unwrap();
+    let guess = ms
+        .iter()
+        .map(|m| {
+            let g = tmpc::guess_24(&measured, n, m).unwrap();
+            ocp.evaluate(&measured, &g).unwrap().0
+        })
+        .filter(|e| e.max_violation <= accept && e.inequality_violation <= SET_TOL)
+        .map(|e| e.cost)
+        .fold(f64::INFINITY, f64::min);
+    assert!(
+        guess > 1.5 * plain.cost,
+        "bad test: guess {guess} vs shift {}",
+        plain.cost
+    );
+    let rep = ctrl.step_report(&measured).unwrap();
+    assert!(!rep.nominal);
+    let rel = (rep.candidate_cost - plain.cost).abs() / plain.cost;
+    assert!(
+        rel <= 1e-5,
+        "candidate {} vs the shift's {} (guess (24): {guess})",
+        rep.candidate_cost,
+        plain.cost
+    );
+}

@@ -14,10 +14,15 @@
 //!   correction, as a measured state off the predicted one carries the maneuver off x*);
 //!   otherwise, and whenever the measured state is not the predicted one (within
 //!   [`ControllerSettings::nominal_tolerance`]), the cheapest of it and the admissible Lemma 2
-//!   guesses (24) from the measured state, one of which always exists (Lemma 2). The SQP is
+//!   guesses (24) from the measured state, one of which always exists (Lemma 2); within 1e-2 m
+//!   of the target also guesses (24) that end with a *near-target maneuver* (turn, drive to a
+//!   point on the target's heading line about `sqrt(offset)` away, turn, drive to x*), which
+//!   cost about the offset where a Lemma 2 maneuver still turns on the spot by up to `pi/2`
+//!   twice: a robot parked beside x* gets a small correction, not a re-parking. The SQP is
 //!   warm-started from the shift (re-anchored at the measured state when that is not the
-//!   predicted one); its result is applied only if it is admissible (at a step that is not
-//!   nominal: an admissible continuation) and not more expensive than the candidate, otherwise
+//!   predicted one); its result is applied only if it is admissible (an admissible
+//!   continuation suffices unless the step is nominal and the candidate admissible) and not
+//!   more expensive than the candidate, otherwise
 //!   the candidate is applied. So an admissible input is returned for every state in X∩E, and
 //!   at nominal steps `V(x_{k+1}) <= cost(candidate)`.
 //! * Remark 3: a heading outside E is brought into E by a shift of `2 pi j` (the robot's pose is
@@ -39,8 +44,8 @@
 //! [`ControllerSettings::accept_tolerance`] (1e-7). It is an *admissible continuation* when its
 //! first step (`u_0`, `g(x_0, u_0)`, `x_1`: what the robot drives now) holds to `SET_TOL` and
 //! the rest of it (inequalities and the terminal equality) to `accept_tolerance`. The cold
-//! solve, the guesses (24) and the SQP's result at a nominal step must be admissible; the
-//! shifted candidate and the SQP's result at a step that is not nominal must be admissible
+//! solve, the guesses (24) and the SQP's result at a nominal step whose candidate is admissible
+//! must be admissible; the shifted candidate and every other SQP result must be admissible
 //! continuations. A measured state `d` off the predicted one moves a plan that runs along a
 //! wall over it by about `d` times the distance still to travel: a strict test threw such a
 //! shift away for the guess (24) (the value doubles, the robot stands still for `N` steps) at
@@ -53,11 +58,12 @@
 //! 3. *The continuation*: the shifted plan's states are the old plan's `x_2 .. x_{N+4}` (and
 //!    points on its arcs for the split of Theorem 6); at a step whose measured state is the
 //!    predicted one, the shift of an admissible plan is admissible (`x_{N+4}` itself is checked
-//!    against X∩E, so a plan that ends slightly off a target on an edge or at a vertex of C is
-//!    never applied), which is what Theorem 6 needs. The shift is checked at every step, and
-//!    only as a continuation: the first step it would drive to `SET_TOL`, the rest to
-//!    `accept_tolerance`; a shift whose first step leaves C (the robot on a wall, the offset
-//!    pointing out of it) is not a candidate.
+//!    against X∩E, so an admissible plan never ends slightly off a target on an edge or at a
+//!    vertex of C), which is what Theorem 6 needs; the SQP's result at a nominal step must be
+//!    admissible whenever the candidate is, so the plans of an undisturbed loop stay
+//!    admissible. The shift is checked at every step, and only as a continuation: the first
+//!    step it would drive to `SET_TOL`, the rest to `accept_tolerance`; a shift whose first
+//!    step leaves C (the robot on a wall, the offset pointing out of it) is not a candidate.
 //! 4. *Guess (24) always exists*: the robot stays at the measured state (within `SET_TOL`) and
 //!    a Lemma 2 maneuver, checked to `SET_TOL`, ends at x* up to rounding; the target must lie in
 //!    C to [`crate::TARGET_TOL`] = `SET_TOL / 2`, which leaves the other half for that rounding.
@@ -77,7 +83,10 @@
 //! [`MAX_STATE_TOLERANCE`]`]`.
 
 use crate::error::{check_all_finite, Error, Result};
-use crate::maneuver::{guess_24_unchecked, maneuvers, maneuvers_into, Maneuver, MAX_MANEUVERS};
+use crate::maneuver::{
+    guess_24_unchecked, maneuvers, maneuvers_into, near_target_maneuvers, Maneuver, MAX_MANEUVERS,
+    MAX_NEAR_TARGET,
+};
 use crate::model::{Input, State};
 use crate::ocp::{Ocp, OcpSpec, SequenceEval};
 use crate::sets::SET_TOL;
@@ -419,8 +428,8 @@ pub struct Controller {
     cand_u: Vec<Input>,
     cand_x: Vec<State>,
     trial_x: Vec<State>,
-    /// Correction of the last converged warm solve (SQP solution minus its base: the candidate
-    /// of a nominal step, the re-anchored shift of a non-nominal one).
+    /// Correction of the last converged warm solve (SQP solution minus its base: the shift of a
+    /// nominal step, the re-anchored shift of a non-nominal one).
     corr_u: Vec<Input>,
     corr_x: Vec<State>,
     have_corr: bool,
@@ -432,10 +441,13 @@ pub struct Controller {
     result_u: Vec<Input>,
     /// Reused buffer of the Lemma 2 maneuvers of a warm step.
     maneuver_buf: Vec<Maneuver>,
-    /// Predicted warm start (candidate plus the last correction); scratch for guesses (24).
+    /// Predicted warm start (the base plus the last correction); scratch for guesses (24) and
+    /// the terminal repair of the shift.
     guess_u: Vec<Input>,
     guess_x: Vec<State>,
-    /// The base of a non-nominal warm start: the shifted plan and its predicted states.
+    /// The base of a warm start: the shifted plan with its rollout from the measured state
+    /// (nominal, set by [`Controller::certified_candidate`]) or with the states it predicts
+    /// (not nominal, re-anchored).
     base_u: Vec<Input>,
     base_x: Vec<State>,
     last: Option<StepReport>,
@@ -1065,14 +1077,18 @@ impl Controller {
     /// that differs from the predicted one, or a plan that ends slightly off x*, can make it
     /// fail; if only its end misses x*, its terminal inputs are corrected first); otherwise,
     /// and at steps that are not nominal, the cheapest of it and the admissible Lemma 2 guesses
-    /// (24) from `xs`. Lemma 2 guarantees a guess for every `xs` in X∩E. At a nominal step the
-    /// shift (corrected or not, a continuation or not) is also the SQP's warm start, in
-    /// `base_u`/`base_x`: it is closer to the solution than a guess (24).
+    /// (24) from `xs` (and, near x*, the guesses (24) ending with a near-target maneuver,
+    /// `maneuver::near_target_maneuvers`). Lemma 2 guarantees a guess for every `xs` in X∩E.
+    /// At a nominal step the shift (corrected or not, a continuation or not) is also the SQP's
+    /// warm start, in `base_u`/`base_x`: it is closer to the solution than a guess (24).
     fn certified_candidate(&mut self, xs: &State, nominal: bool) -> Result<SequenceEval> {
         let tol = self.settings.accept_tolerance;
         self.shift_plan();
         let mut shifted = self.ocp.rollout_eval(xs, &self.cand_u, &mut self.cand_x);
-        if !admissible_continuation(&shifted, tol) && shifted.inequality_violation <= tol {
+        if shifted.first_step_violation <= SET_TOL
+            && shifted.inequality_violation <= tol
+            && shifted.max_violation > tol
+        {
             // only the terminal equality fails: a measured state off the predicted one carries
             // the maneuver off x*; put it back (Gauss-Newton on the four terminal inputs)
             self.guess_u.copy_from_slice(&self.cand_u);
@@ -1124,6 +1140,21 @@ impl Controller {
             }
         }
         self.maneuver_buf = ms;
+        // near the target also the near-target maneuvers (cheaper than Lemma 2's there)
+        let mut near = [[Input::zeros(); 4]; MAX_NEAR_TARGET];
+        let count = near_target_maneuvers(xs, self.ocp.target(), self.ocp.model().dt(), &mut near);
+        for mv in &near[..count] {
+            self.guess_u[..n]
+                .iter_mut()
+                .for_each(|u| *u = Input::zeros());
+            self.guess_u[n..].copy_from_slice(mv);
+            let e = self.ocp.rollout_eval(xs, &self.guess_u, &mut self.trial_x);
+            if admissible(&e, tol) && best.is_none_or(|b| e.cost < b.cost) {
+                best = Some(e);
+                self.cand_u.copy_from_slice(&self.guess_u);
+                self.cand_x.copy_from_slice(&self.trial_x);
+            }
+        }
         if best.is_none() {
             found?;
         }
@@ -1202,9 +1233,10 @@ impl Controller {
     /// The warm SQP solve of a step from `xs`, `pred` being the state the plan predicted.
     ///
     /// Nominal: from the shift (`base_u`/`base_x`, set by [`Controller::certified_candidate`])
-    /// plus the previous step's correction (the predicted warm start). Otherwise re-anchored at the measured state as a multiple-shooting start: the
-    /// previous plan's inputs shifted as in Theorem 6 with the states they predict (their
-    /// rollout from `pred`), plus the previous correction, and `x_0 = xs`. Only the first
+    /// plus the previous step's correction (the predicted warm start). Otherwise re-anchored at
+    /// the measured state as a multiple-shooting start: the previous plan's inputs shifted as in
+    /// Theorem 6 with the states they predict (their rollout from `pred`), plus the previous
+    /// correction, and `x_0 = xs`. Only the first
     /// defect carries the disturbance; a rollout from `xs` instead would carry it, amplified,
     /// into every node (multiple shooting accepts the infeasible start, and the certified
     /// candidate stays the cheaper admissible one of the re-anchored shift and the guesses (24)).
@@ -1275,10 +1307,14 @@ impl Controller {
             );
         let e = self.ocp.rollout_eval(xs, &self.result_u, &mut self.trial_x);
         let acceptable = rep.status == SqpStatus::Converged || corrected;
-        let fits = if nominal {
-            admissible(&e, self.settings.accept_tolerance)
+        // no less strict than the candidate: at a nominal step with an admissible candidate the
+        // result must be admissible (so the plans of an undisturbed loop stay admissible, as
+        // Theorem 6's shift needs); otherwise a continuation, as the candidate is
+        let tol = self.settings.accept_tolerance;
+        let fits = if nominal && admissible(cand, tol) {
+            admissible(&e, tol)
         } else {
-            admissible_continuation(&e, self.settings.accept_tolerance)
+            admissible_continuation(&e, tol)
         };
         let use_sqp = fits && (e.cost < cand.cost || (acceptable && e.cost <= cand.cost));
         // the correction of this step (result minus the warm start's base) predicts the next

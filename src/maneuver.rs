@@ -264,6 +264,71 @@ pub(crate) fn maneuvers_into(
     Ok(())
 }
 
+/// Largest distance (metres) of a state from the target position for which
+/// [`near_target_maneuvers`] are tried: there a Lemma 2 maneuver still turns on the spot by up to
+/// `pi/2` twice, whatever the offset, while these cost about the offset.
+pub(crate) const NEAR_TARGET: f64 = 1e-2;
+
+/// Most near-target maneuvers from one state (two sides, three lengths).
+pub(crate) const MAX_NEAR_TARGET: usize = 6;
+
+/// Four-step maneuvers to the target from a state whose position lies within [`NEAR_TARGET`] of
+/// it, through an auxiliary point `g' = p* + sigma s (cos x3*, sin x3*)` on the target's heading
+/// line (behind it, `sigma = -1`, or in front, `sigma = +1`): turn on the spot to the line
+/// `p̃ -> g'` (driving forward or backward, whichever turns less), drive to `g'`, turn to `x3*`,
+/// drive straight to `p*`. A lateral offset `delta` needs turns of about `delta / s`, so the
+/// cost is about `delta` for `s ~ sqrt(delta)`; the lengths are `s = c sqrt(|p̃ - p*|)`,
+/// `c = 0.5, 1, 2`. Written into `out`; returns how many (they are not checked against the
+/// sets: the caller rolls them out and checks them, as every candidate). Not a part of Lemma 2
+/// (which covers every state in X∩E); extra candidates only.
+pub(crate) fn near_target_maneuvers(
+    x_tilde: &State,
+    target: &State,
+    dt: f64,
+    out: &mut [[Input; 4]; MAX_NEAR_TARGET],
+) -> usize {
+    let p_tilde = Vector2::new(x_tilde[0], x_tilde[1]);
+    let p_star = Vector2::new(target[0], target[1]);
+    let offset = (p_tilde - p_star).norm();
+    if !(offset > 0.0 && offset <= NEAR_TARGET) {
+        return 0;
+    }
+    let e = Vector2::new(target[2].cos(), target[2].sin());
+    let mut count = 0;
+    for sigma in [-1.0, 1.0] {
+        for c in [0.5, 1.0, 2.0] {
+            let s = c * offset.sqrt();
+            let g = p_star + e * (sigma * s);
+            let v = g - p_tilde;
+            let len = v.norm();
+            if len == 0.0 {
+                continue;
+            }
+            // the heading of the drive to g': along v (forward) or against it (backward), the
+            // one closer to the current heading
+            let along = v[1].atan2(v[0]);
+            let turn_fwd = (along - x_tilde[2] + PI).rem_euclid(2.0 * PI) - PI;
+            let turn_bwd = (along + PI - x_tilde[2] + PI).rem_euclid(2.0 * PI) - PI;
+            let (turn, speed) = if turn_fwd.abs() <= turn_bwd.abs() {
+                (turn_fwd, len / dt)
+            } else {
+                (turn_bwd, -len / dt)
+            };
+            let gamma = x_tilde[2] + turn;
+            // from g' to p*: forward along x3* from behind, backward from in front
+            let last = -sigma * s / dt;
+            out[count] = [
+                Input::new(0.0, turn / dt),
+                Input::new(speed, 0.0),
+                Input::new(0.0, (target[2] - gamma) / dt),
+                Input::new(last, 0.0),
+            ];
+            count += 1;
+        }
+    }
+    count
+}
+
 /// The set checks of (15) for one candidate.
 struct Checker<'a> {
     model: &'a Discretization,
@@ -355,4 +420,103 @@ pub(crate) fn guess_24_unchecked(horizon: usize, m: &Maneuver) -> Vec<Input> {
     let mut u = vec![Input::zeros(); horizon];
     u.extend_from_slice(&m.inputs);
     u
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Closed-form rollout of a maneuver of on-the-spot turns and straight drives (independent
+    /// of the model of (6)): a turn adds `u2 dt` to the heading, a drive moves `u1 dt` along it.
+    fn by_hand(x0: &State, inputs: &[Input; 4], dt: f64) -> State {
+        let mut x = *x0;
+        for u in inputs {
+            assert!(
+                u[0] == 0.0 || u[1] == 0.0,
+                "a turn or a drive, not both: {u:?}"
+            );
+            x[0] += u[0] * dt * x[2].cos();
+            x[1] += u[0] * dt * x[2].sin();
+            x[2] += u[1] * dt;
+        }
+        x
+    }
+
+    #[test]
+    fn near_target_maneuvers_end_at_the_target_and_cost_about_the_offset() {
+        let dt = 0.5;
+        let model = Discretization::new(dt).unwrap();
+        let target = State::new(0.3, -0.7, 0.4);
+        let e = Vector2::new(target[2].cos(), target[2].sin());
+        let lateral = Vector2::new(-e[1], e[0]);
+        let mut out = [[Input::zeros(); 4]; MAX_NEAR_TARGET];
+        let mut seed = 7u64;
+        let mut uniform = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..200 {
+            let size = 10f64.powf(-8.0 + 6.0 * uniform());
+            let p = Vector2::new(target[0], target[1])
+                + e * (size * (2.0 * uniform() - 1.0))
+                + lateral * (size * (2.0 * uniform() - 1.0));
+            let x = State::new(p[0], p[1], target[2] + 0.2 * (2.0 * uniform() - 1.0));
+            let count = near_target_maneuvers(&x, &target, dt, &mut out);
+            assert_eq!(count, MAX_NEAR_TARGET);
+            for m in &out[..count] {
+                let hand = by_hand(&x, m, dt);
+                let mut y = x;
+                for u in m {
+                    y = model.f(&y, u);
+                }
+                assert!((hand - target).amax() <= 1e-14, "{x:?}: by hand {hand:?}");
+                assert!((y - target).amax() <= 1e-14, "{x:?}: model {y:?}");
+                // every turn is small (D allows eta pi), the last drive runs along x3*
+                for u in [m[0], m[2]] {
+                    assert!((u[1] * dt).abs() <= 0.5 * PI, "{m:?}");
+                }
+                assert_eq!(m[3][1], 0.0);
+            }
+        }
+        // a purely lateral offset d: the cheapest turn is about d / sqrt(d) = sqrt(d), the
+        // drives about sqrt(d); squared and summed, about d (Lemma 2 turns by pi/2 twice)
+        for d in [1e-3, 1e-5, 1e-7] {
+            let p = Vector2::new(target[0], target[1]) + lateral * d;
+            let x = State::new(p[0], p[1], target[2]);
+            let count = near_target_maneuvers(&x, &target, dt, &mut out);
+            let effort = out[..count]
+                .iter()
+                .map(|m| m.iter().map(|u| u.norm_squared()).sum::<f64>() * dt)
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                effort < 20.0 * d && effort > 0.5 * d,
+                "d = {d}: effort {effort}"
+            );
+        }
+    }
+
+    #[test]
+    fn near_target_maneuvers_only_near_the_target() {
+        let target = State::new(0.0, 0.0, 0.0);
+        let mut out = [[Input::zeros(); 4]; MAX_NEAR_TARGET];
+        for x in [
+            target,
+            State::new(0.0, 0.0, 0.3),
+            State::new(1.01 * NEAR_TARGET, 0.0, 0.0),
+            State::new(f64::NAN, 0.0, 0.0),
+        ] {
+            assert_eq!(
+                near_target_maneuvers(&x, &target, 0.5, &mut out),
+                0,
+                "{x:?}"
+            );
+        }
+        let x = State::new(0.0, 0.99 * NEAR_TARGET, 0.0);
+        assert_eq!(
+            near_target_maneuvers(&x, &target, 0.5, &mut out),
+            MAX_NEAR_TARGET
+        );
+    }
 }

@@ -373,7 +373,8 @@ impl Ocp {
     /// `N + 5` states). The inequality part covers the input sets, `g ∈ C` for every step and
     /// `x_1 .. x_{N+4}` in X∩E: the last state is included, although the terminal equality
     /// implies it up to its tolerance, so that a plan that ends slightly off a target on the
-    /// boundary of C is not admissible (its shift would leave C).
+    /// boundary of C is not admissible (its shift would leave C; the controller accepts such a
+    /// shift only as a continuation, whose first step must hold to `SET_TOL`).
     ///
     /// # Errors
     /// `inputs` not of length `N + 4`, `states` not of length `N + 5`, or non-finite entries.

@@ -7,20 +7,19 @@
 //!
 //! What must hold at every step (the continuation rule of the certified candidate):
 //! - the first step of the applied plan (what the robot drives) stays in C, U and D to
-//!   `SET_TOL`, checked densely along the arc from the measured state;
+//!   `SET_TOL`, checked densely along the arc from the state the controller planned from;
 //! - the rest of the applied plan lies in C to `accept_tolerance`, and it ends at x* to
-//!   `accept_tolerance`;
-//! - and the robot does not throw its plan away for such an offset: in at most one of the 24
-//!   loops does the value of a step rise above the previous one by more than 1e-6 relative,
-//!   and in at most one is the robot farther than 1e-3 from x* after 80 steps. The build before this rule took the
-//!   guess (24) whenever the shifted plan left C anywhere by more than `SET_TOL` (the value
-//!   doubles and the robot stands still for N steps): 10, 5 and 15 of the 24 loops here (N = 1
-//!   and 3 with offsets of 1e-9, N = 5 with 1e-8). A jump is still possible where the first step of the shift itself leaves C (the
-//!   robot is on a wall and the offset points out of it) and the SQP does not converge within
-//!   its warm cap: then the robot stops, as it must. And a robot parked within a few 1e-7 of
-//!   x* whose plan no longer ends at x* to `accept_tolerance` can still re-park (the guess (24)
-//!   from there turns on the spot twice; a small maneuver would be cheaper): one loop at N = 5
-//!   with offsets of 1e-8, as before the rule.
+//!   `accept_tolerance` (to `SET_TOL` along undisturbed loops: every plan admissible);
+//! - the robot does not throw its plan away for such an offset: in at most one of the 24 loops
+//!   does the value of a step rise above the previous one by more than `1e-6 max(1, V)`, and
+//!   in at most one is the robot farther than 1e-3 from x* after 80 steps.
+//!
+//! The build before this rule took the guess (24) whenever the shifted plan left C anywhere by
+//! more than `SET_TOL` (the value about doubles and the robot stands still for N steps): 10, 5
+//! and 15 of the 24 loops here had a jump (N = 1 and 3 with offsets of 1e-9, N = 5 with 1e-8).
+//! A jump is still possible where the first step of the shift itself leaves C (the robot is on
+//! a wall and the offset points out of it) and the SQP does not converge within its warm cap:
+//! then the robot stops, as it must.
 
 use std::f64::consts::PI;
 use tmpc::{xi, Controller, ControllerSettings, OcpSpec, State, StepPath, Workspace};
@@ -73,8 +72,8 @@ fn corner_targets() -> Vec<State> {
 }
 
 struct Outcome {
-    /// Steps whose value rose above the previous step's by more than 1e-6 relative (with the
-    /// previous value above 1e-3: at x* the value function is not Lipschitz, and an offset of
+    /// Steps whose value rose above the previous step's by more than `1e-6 max(1, V)` (with
+    /// the previous value above 1e-3: at x* the value function is not Lipschitz, and an offset of
     /// 1e-7 there may raise a value of 1e-7 to 1e-5).
     jumps: usize,
     final_error: f64,
@@ -125,10 +124,13 @@ fn disturbed_loop(ctrl: &mut Controller, x0: State, level: f64, seed: u64) -> Ou
             assert!(v <= SET_TOL, "step {k}: the first arc leaves C by {v:e}");
         }
         let (_, states) = ctrl.plan().expect("a plan after a step");
+        // undisturbed: every plan admissible (Theorem 6's shift needs it); else a continuation
+        let rest = if level == 0.0 { SET_TOL } else { accept };
         for (j, s) in states.iter().enumerate() {
             let v = ws.max_constraint(&s.xy());
+            let tol = if j <= 1 { SET_TOL } else { rest };
             assert!(
-                v <= accept,
+                v <= tol,
                 "step {k}: state {j} of the plan is {v:e} outside C"
             );
         }
@@ -141,7 +143,10 @@ fn disturbed_loop(ctrl: &mut Controller, x0: State, level: f64, seed: u64) -> Ou
         prev = rep.value;
         x = model.f(&x, &u);
     }
-    out.final_error = (x - target).amax();
+    let mut d = x - target;
+    // the heading up to the shift of Remark 3
+    d[2] = (d[2] + PI).rem_euclid(2.0 * PI) - PI;
+    out.final_error = d.amax();
     out
 }
 
@@ -177,13 +182,21 @@ fn corner_loops(n: usize, level: f64) -> Vec<(State, State, Outcome)> {
 }
 
 fn check(n: usize, level: f64) {
+    check_with(n, level, 1);
+}
+
+/// [`check`] with at most `jump_loops` loops with a value jump.
+fn check_with(n: usize, level: f64, jump_loops: usize) {
     let loops = corner_loops(n, level);
     let jumps: Vec<_> = loops
         .iter()
         .filter(|(_, _, o)| o.jumps > 0)
         .map(|(t, x0, o)| format!("target {t:?} from {x0:?}: {} jumps", o.jumps))
         .collect();
-    assert!(jumps.len() <= 1, "N = {n}, offsets {level:e}: {jumps:#?}");
+    assert!(
+        jumps.len() <= jump_loops,
+        "N = {n}, offsets {level:e}: {jumps:#?}"
+    );
     let far: Vec<_> = loops
         .iter()
         .filter(|(_, _, o)| o.final_error > 1e-3)
@@ -210,6 +223,29 @@ fn offsets_of_1e_9_keep_the_plan_at_n3() {
 #[test]
 fn offsets_of_1e_8_keep_the_plan_at_n5() {
     check(5, 1e-8);
+}
+
+/// Offsets beyond `nominal_tolerance` (1e-8 in the max-norm): no step is nominal, the candidate
+/// is the cheapest of the (repaired) shift and the guesses (24), and the SQP's result is
+/// accepted as a continuation. Value jumps are not counted here (11 of the 24 loops have one:
+/// on the walls the shift's first step leaves C by about the offset, and the robot stops when
+/// the SQP does not converge); but at most one loop ends farther than 1e-3 from x* (the build
+/// before: 13 of them, parked 1e-3 … 2e-2 away).
+#[test]
+fn offsets_of_1e_7_keep_the_plan_at_n3() {
+    check_with(3, 1e-7, 24);
+}
+
+/// Without offsets every applied plan is admissible (all of it to `SET_TOL`), and no value
+/// rises.
+#[test]
+fn undisturbed_loops_keep_every_plan_admissible() {
+    for n in [1, 5] {
+        for (t, x0, o) in corner_loops(n, 0.0) {
+            assert_eq!(o.jumps, 0, "N = {n}: target {t:?} from {x0:?}");
+            assert!(o.final_error <= 1e-3, "N = {n}: target {t:?} from {x0:?}");
+        }
+    }
 }
 
 /// A measured state 1e-7 of heading off the prediction (a non-nominal step) carries the shifted
@@ -283,4 +319,56 @@ fn a_shift_carried_off_x_star_by_a_measured_offset_is_put_back() {
         rep.candidate_cost,
         plain.cost
     );
+}
+
+/// A robot parked at x* and measured 3e-7 m beside it (not nominal, and the parked plan no
+/// longer ends at x* to `accept_tolerance`): the Lemma 2 guesses (24) from there turn on the spot
+/// by about pi/2 twice, whatever the offset; the near-target maneuvers (through a point on the
+/// target's heading line about sqrt(3e-7) away) cost about the offset. The certified candidate
+/// must be one of those (the build before them: a Lemma 2 guess, and a re-parking maneuver).
+#[test]
+fn a_parked_robot_measured_beside_x_star_gets_a_small_candidate() {
+    for (target, n) in [
+        (State::new(2.0, -2.0, 0.0), 5),
+        (State::new(0.5, 2.0, 0.0), 3),
+        (OcpSpec::paper(1).target, 1),
+    ] {
+        let mut ctrl = corner_controller(target, n);
+        let ocp = ctrl.ocp().clone();
+        let r0 = ctrl.step_report(&target).unwrap();
+        assert_eq!(r0.value, 0.0);
+        // 3e-7 m to the side, into C
+        let side = State::new(-target[2].sin(), target[2].cos(), 0.0);
+        let mut x = target + side * 3e-7;
+        if ocp.workspace().max_constraint(&x.xy()) > 0.0 {
+            x = target - side * 3e-7;
+        }
+        let ms = tmpc::maneuvers(
+            &x,
+            ocp.target(),
+            ocp.model().dt(),
+            ocp.turn_rate_set(),
+            ocp.workspace(),
+        )
+        .unwrap();
+        let lemma2 = ms
+            .iter()
+            .map(|m| {
+                let g = tmpc::guess_24(&x, n, m).unwrap();
+                ocp.evaluate(&x, &g).unwrap().0.cost
+            })
+            .fold(f64::INFINITY, f64::min);
+        let rep = ctrl.step_report(&x).unwrap();
+        assert!(!rep.nominal);
+        assert!(
+            lemma2 > 1e-2,
+            "bad test: Lemma 2's cheapest guess costs {lemma2}"
+        );
+        assert!(
+            rep.candidate_cost < 1e-4,
+            "target {target:?}, N = {n}: candidate {} (Lemma 2: {lemma2})",
+            rep.candidate_cost
+        );
+        assert!(rep.value <= rep.candidate_cost);
+    }
 }

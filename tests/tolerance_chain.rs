@@ -93,7 +93,7 @@ fn target_at_a_corner_from_the_paper_starts() {
 }
 
 #[test]
-fn a_disturbance_below_the_nominal_tolerance_of_old_never_applies_an_inadmissible_plan() {
+fn a_disturbance_beyond_the_nominal_tolerance_keeps_the_driven_arcs_in_c() {
     // issue reproducer 2: (5e-7, 5e-7, 0) added after step 47 made step 51 apply a fallback
     // whose arc left C by 3.3e-7
     let t = State::new(2.0, 2.0, 0.0);
@@ -112,9 +112,9 @@ fn a_disturbance_below_the_nominal_tolerance_of_old_never_applies_an_inadmissibl
             "k={k}: {rep:?}"
         );
         // the plan the controller applies is admissible from the state it planned from: every
-        // state to SET_TOL along the undisturbed loop; from the disturbed step on an admissible
-        // continuation (its first step, the arc the robot drives, to SET_TOL; the rest to
-        // accept_tolerance: a shift of a continuation is a continuation)
+        // state to SET_TOL along the undisturbed loop; from the disturbed step on at least an
+        // admissible continuation (its first step, the arc the robot drives, to SET_TOL; the
+        // rest to accept_tolerance), as every candidate and every applied SQP result is
         let (inputs, plan) = c.plan().unwrap();
         let ws = c.ocp().workspace();
         let rest = if k < 48 {

@@ -99,8 +99,9 @@ pub struct NavigatorReport {
 /// returns an admissible input. Its time is [`NavigatorReport::switch_time`].
 ///
 /// # Guarantees (with their conditions)
-/// * *Collision-free*: every applied input is that of a plan admissible in the phase's shrunk
-///   cell (the chain of [`crate::Controller`]'s tolerances): by Lemma 1 the arc between the
+/// * *Collision-free*: every applied input is the first of a plan whose first step is
+///   admissible in the phase's shrunk cell (the chain of [`crate::Controller`]'s tolerances:
+///   the first step always to [`crate::SET_TOL`]): by Lemma 1 the arc between the
 ///   samples lies in the shrunk cell (to [`crate::SET_TOL`]), so the footprint disk lies in
 ///   the cell, a subset of the free space: out of every obstacle and inside the room, at the
 ///   samples and between them, with clearance `>= radius - SET_TOL` (up to the rounding of

@@ -1125,35 +1125,15 @@ impl Controller {
             self.ocp.workspace(),
             &mut ms,
         );
-        let n = self.ocp.horizon();
         for mv in &ms {
-            // (24): stay at xs for N steps, then the maneuver
-            self.guess_u[..n]
-                .iter_mut()
-                .for_each(|u| *u = Input::zeros());
-            self.guess_u[n..].copy_from_slice(&mv.inputs);
-            let e = self.ocp.rollout_eval(xs, &self.guess_u, &mut self.trial_x);
-            if admissible(&e, tol) && best.is_none_or(|b| e.cost < b.cost) {
-                best = Some(e);
-                self.cand_u.copy_from_slice(&self.guess_u);
-                self.cand_x.copy_from_slice(&self.trial_x);
-            }
+            self.try_guess_24(xs, &mv.inputs, &mut best);
         }
         self.maneuver_buf = ms;
         // near the target also the near-target maneuvers (cheaper than Lemma 2's there)
         let mut near = [[Input::zeros(); 4]; MAX_NEAR_TARGET];
         let count = near_target_maneuvers(xs, self.ocp.target(), self.ocp.model().dt(), &mut near);
         for mv in &near[..count] {
-            self.guess_u[..n]
-                .iter_mut()
-                .for_each(|u| *u = Input::zeros());
-            self.guess_u[n..].copy_from_slice(mv);
-            let e = self.ocp.rollout_eval(xs, &self.guess_u, &mut self.trial_x);
-            if admissible(&e, tol) && best.is_none_or(|b| e.cost < b.cost) {
-                best = Some(e);
-                self.cand_u.copy_from_slice(&self.guess_u);
-                self.cand_x.copy_from_slice(&self.trial_x);
-            }
+            self.try_guess_24(xs, mv, &mut best);
         }
         if best.is_none() {
             found?;
@@ -1165,6 +1145,23 @@ impl Controller {
                 xs[0], xs[1], xs[2]
             ))
         })
+    }
+
+    /// The guess (24) from `xs` with the terminal maneuver `terminal` (stay at `xs` for N steps,
+    /// then the maneuver), in `guess_u`/`trial_x`: it becomes the candidate (`cand_u`/`cand_x`,
+    /// `best`) if it is admissible and cheaper than `best`.
+    fn try_guess_24(&mut self, xs: &State, terminal: &[Input; 4], best: &mut Option<SequenceEval>) {
+        let n = self.ocp.horizon();
+        self.guess_u[..n]
+            .iter_mut()
+            .for_each(|u| *u = Input::zeros());
+        self.guess_u[n..].copy_from_slice(terminal);
+        let e = self.ocp.rollout_eval(xs, &self.guess_u, &mut self.trial_x);
+        if admissible(&e, self.settings.accept_tolerance) && best.is_none_or(|b| e.cost < b.cost) {
+            *best = Some(e);
+            self.cand_u.copy_from_slice(&self.guess_u);
+            self.cand_x.copy_from_slice(&self.trial_x);
+        }
     }
 
     /// The feedback law (19): the first input of the (certified) optimal sequence at `x`.

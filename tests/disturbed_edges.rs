@@ -248,6 +248,24 @@ fn undisturbed_loops_keep_every_plan_admissible() {
     }
 }
 
+/// The rollouts of every Lemma 2 guess (24) from `x` (computed here, not by the controller).
+fn guesses_24(ocp: &tmpc::Ocp, x: &State) -> Vec<tmpc::SequenceEval> {
+    let ms = tmpc::maneuvers(
+        x,
+        ocp.target(),
+        ocp.model().dt(),
+        ocp.turn_rate_set(),
+        ocp.workspace(),
+    )
+    .unwrap();
+    ms.iter()
+        .map(|m| {
+            let g = tmpc::guess_24(x, ocp.horizon(), m).unwrap();
+            ocp.evaluate(x, &g).unwrap().0
+        })
+        .collect()
+}
+
 /// A measured state 1e-7 of heading off the prediction (a non-nominal step) carries the shifted
 /// plan's end off x* by more than `accept_tolerance` (the lever is the distance still to go).
 /// The certified candidate is then the shift with its four terminal inputs corrected
@@ -288,20 +306,8 @@ fn a_shift_carried_off_x_star_by_a_measured_offset_is_put_back() {
         "bad test: the plain shift must miss x* only ({plain:?})"
     );
     // the cheapest guess (24) from the measured state, computed independently
-    let ms = tmpc::maneuvers(
-        &measured,
-        ocp.target(),
-        ocp.model().dt(),
-        ocp.turn_rate_set(),
-        ocp.workspace(),
-    )
-    .unwrap();
-    let guess = ms
-        .iter()
-        .map(|m| {
-            let g = tmpc::guess_24(&measured, n, m).unwrap();
-            ocp.evaluate(&measured, &g).unwrap().0
-        })
+    let guess = guesses_24(&ocp, &measured)
+        .into_iter()
         .filter(|e| e.max_violation <= accept && e.inequality_violation <= SET_TOL)
         .map(|e| e.cost)
         .fold(f64::INFINITY, f64::min);
@@ -343,20 +349,9 @@ fn a_parked_robot_measured_beside_x_star_gets_a_small_candidate() {
         if ocp.workspace().max_constraint(&x.xy()) > 0.0 {
             x = target - side * 3e-7;
         }
-        let ms = tmpc::maneuvers(
-            &x,
-            ocp.target(),
-            ocp.model().dt(),
-            ocp.turn_rate_set(),
-            ocp.workspace(),
-        )
-        .unwrap();
-        let lemma2 = ms
-            .iter()
-            .map(|m| {
-                let g = tmpc::guess_24(&x, n, m).unwrap();
-                ocp.evaluate(&x, &g).unwrap().0.cost
-            })
+        let lemma2 = guesses_24(&ocp, &x)
+            .into_iter()
+            .map(|e| e.cost)
             .fold(f64::INFINITY, f64::min);
         let rep = ctrl.step_report(&x).unwrap();
         assert!(!rep.nominal);

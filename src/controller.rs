@@ -166,6 +166,15 @@ pub struct ControllerSettings {
     /// solution (default true). It changes only the SQP's starting point: the certified
     /// candidate and the acceptance test are the same.
     pub warm_start_prediction: bool,
+    /// Full SQP steps in the converged warm step (default true): every QP step of a warm solve
+    /// is taken in full, as a fixed-step SQP does (acados' default globalization), with the
+    /// Armijo backtracking on the l1 merit only where the full step's merit is not finite; the
+    /// result is applied only if certified, as always. `false` backtracks as the cold solves
+    /// do. Near x* the merit rejects good Newton steps (the cost is almost flat along the
+    /// lateral offset and the dynamics' curvature raises the l1 infeasibility at second order),
+    /// and the backtracked steps crept to the warm iteration cap. The real-time mode's one QP
+    /// keeps the line search (with full steps its closed-loop cost rose by 0.2 % at N = 10).
+    pub warm_full_steps: bool,
 }
 
 impl Default for ControllerSettings {
@@ -187,6 +196,7 @@ impl Default for ControllerSettings {
             multistart_swaps: true,
             multistart_threads: 1,
             warm_start_prediction: true,
+            warm_full_steps: true,
             real_time: false,
         }
     }
@@ -1273,10 +1283,15 @@ impl Controller {
         // real-time: a QP proved infeasible by its shortcut ends the step (the candidate)
         self.solver
             .set_elastic_after_shortcut(!self.settings.real_time);
+        // the converged mode takes its QP steps in full (the result is applied only if
+        // certified); the real-time mode's one step keeps the line search
+        self.solver
+            .set_full_warm_steps(self.settings.warm_full_steps && !self.settings.real_time);
         let report = self
             .solver
             .run(xs, &self.guess_u, Some(&self.guess_x), cap, multipliers);
         self.solver.set_elastic_after_shortcut(true);
+        self.solver.set_full_warm_steps(false);
         report
     }
 

@@ -249,3 +249,73 @@ fn noisy_steps_add_the_correction_only_while_it_is_smooth() {
         );
     }
 }
+
+/// The converged warm step takes its SQP steps in full (`warm_full_steps`): near x*, under
+/// state noise, the l1 merit rejected good Newton steps (a cost almost flat along the lateral
+/// offset, the dynamics' curvature raising the infeasibility at second order) and the
+/// backtracked steps crept to the warm iteration cap, where the step applies the certified
+/// candidate instead of the optimum. With full steps far fewer noisy steps end at the cap (2 / 1
+/// of 885 at N = 1 / 5, against 25 / 16 with the line search), and the noise-free closed loops
+/// keep their values. (Gaussian noise of sigma = 1e-3, the seeded
+/// source of `examples/warm_step_stats.rs`, its five passes of the three loops.)
+#[test]
+fn full_warm_steps_keep_noisy_steps_off_the_iteration_cap() {
+    for n in [1, 5] {
+        let capped = |full: bool| {
+            let settings = ControllerSettings {
+                warm_full_steps: full,
+                ..ControllerSettings::default()
+            };
+            let mut ctrl = Controller::new(OcpSpec::paper(n), settings).unwrap();
+            let mut normal = common::normal_source(0x5eed);
+            let sigma = 1e-3;
+            let mut count = 0;
+            for x0 in (0..5).flat_map(|_| paper_starts()) {
+                ctrl.reset();
+                let mut x = x0;
+                for k in 0..60 {
+                    let r = ctrl.step_report(&x).unwrap();
+                    // every step certified: the applied sequence is admissible
+                    assert!(
+                        r.max_violation <= 1e-7,
+                        "N={n}: applied violation {:.1e}",
+                        r.max_violation
+                    );
+                    if k > 0 && r.sqp.status == tmpc::SqpStatus::IterationLimit {
+                        count += 1;
+                    }
+                    x = ctrl.ocp().model().f(&x, &r.input);
+                    x += State::new(sigma * normal(), sigma * normal(), sigma * normal());
+                    let p = ctrl.ocp().workspace().nearest_point(&x.xy());
+                    x[0] = p[0];
+                    x[1] = p[1];
+                }
+            }
+            count
+        };
+        let (c_full, c_back) = (capped(true), capped(false));
+        eprintln!("N={n}: capped {c_full} full, {c_back} backtracked");
+        assert!(
+            c_back >= 10 && 5 * c_full <= c_back,
+            "N={n}: {c_full} noisy steps at the iteration cap with full steps, {c_back} with the line search"
+        );
+        // noise-free: the same closed loops (states and values to 1e-9 relative)
+        let run = |full: bool| {
+            let settings = ControllerSettings {
+                warm_full_steps: full,
+                ..ControllerSettings::default()
+            };
+            loops(n, settings, 0.0)
+        };
+        let (a, b) = (run(true), run(false));
+        for ((xa, ra), (xb, rb)) in a.iter().zip(&b) {
+            assert!((xa - xb).amax() <= 1e-9, "N={n}: closed loops differ");
+            assert!(
+                (ra.value - rb.value).abs() <= 1e-9 * ra.value.max(1.0),
+                "N={n}: values {} vs {}",
+                ra.value,
+                rb.value
+            );
+        }
+    }
+}

@@ -380,6 +380,8 @@ pub struct SqpSolver {
     /// Whether a QP proved infeasible by a shortcut is followed by the elastic QP (see
     /// [`SqpSolver::set_elastic_after_shortcut`]).
     elastic_after_shortcut: bool,
+    /// Whether a warm solve takes its QP steps in full ([`SqpSolver::set_full_warm_steps`]).
+    full_warm_steps: bool,
     /// The deadline of every QP's interior-point iterations: the end of the time budget of the
     /// current solve or the step's deadline, whichever comes first.
     qp_deadline: QpDeadline,
@@ -541,6 +543,7 @@ impl SqpSolver {
             mu: 0.0,
             deadline: None,
             elastic_after_shortcut: true,
+            full_warm_steps: false,
             qp_deadline,
             known_minima: Vec::new(),
             known_radius: [0.0; 2],
@@ -646,6 +649,15 @@ impl SqpSolver {
     /// result, and near x* at N = 10 it cost 25 interior-point iterations per step).
     pub(crate) fn set_elastic_after_shortcut(&mut self, on: bool) {
         self.elastic_after_shortcut = on;
+    }
+
+    /// Whether a warm solve (one started from warm multipliers) takes every QP step in full, as
+    /// a fixed-step SQP does (acados' default), instead of backtracking on the l1 merit function
+    /// (default false; the line search still runs where the full step's merit is not finite).
+    /// The controller turns it on for its converged warm steps, whose result is applied only
+    /// if certified ([`crate::ControllerSettings::warm_full_steps`]).
+    pub(crate) fn set_full_warm_steps(&mut self, on: bool) {
+        self.full_warm_steps = on;
     }
 
     /// Stop a solve (unfinished, [`SqpStatus::IterationLimit`]) as soon as its inputs lie within
@@ -763,6 +775,7 @@ impl SqpSolver {
         self.stopped_as_duplicate = false;
         let mut faults = FaultCounter::new(self.settings.faults.qp_failure_period);
         let mut have_multipliers = warm_multipliers;
+        let full_steps = self.full_warm_steps && warm_multipliers;
         loop {
             let cost = self.evaluate(true, exact);
             let viol = self.violation();
@@ -810,7 +823,7 @@ impl SqpSolver {
                 break;
             }
             self.update_merit_parameter(zmax, elastic);
-            let Some((alpha, dphi)) = self.line_search(cost) else {
+            let Some((alpha, dphi)) = self.line_search(cost, full_steps) else {
                 report.status = SqpStatus::NumericalFailure;
                 break;
             };
@@ -1237,8 +1250,9 @@ impl SqpSolver {
 
     /// Armijo backtracking on the l1 merit function along `d` into `w_trial`; `rho` is first
     /// raised so that `d` is a descent direction where it can be. Returns the step length and
-    /// the merit's directional derivative, or `None` if no step is accepted.
-    fn line_search(&mut self, cost: f64) -> Option<(f64, f64)> {
+    /// the merit's directional derivative, or `None` if no step is accepted. With `full`, the
+    /// full step is taken wherever its merit is finite ([`SqpSolver::set_full_warm_steps`]).
+    fn line_search(&mut self, cost: f64, full: bool) -> Option<(f64, f64)> {
         let n_vars = self.lay.n;
         // with D(phi) = g'd - rho (m0 - m1), rho >= g'd / (0.9 (m0 - m1)) gives D(phi) < 0
         let (gd, m0, m1) = self.linearized_decrease();
@@ -1255,6 +1269,14 @@ impl SqpSolver {
             self.settings.min_step
         };
         let mut alpha = 1.0;
+        if full {
+            for i in 0..n_vars {
+                self.w_trial[i] = self.w[i] + self.d[i];
+            }
+            if self.merit_at_trial().is_finite() {
+                return Some((1.0, dphi));
+            }
+        }
         while alpha >= min_step {
             for i in 0..n_vars {
                 self.w_trial[i] = self.w[i] + alpha * self.d[i];

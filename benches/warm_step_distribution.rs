@@ -30,6 +30,7 @@ fn main() -> Result<(), tmpc::Error> {
                 noise,
                 real_time,
                 prediction: true,
+                full_steps: true,
                 budget: None,
             };
             let (all, _) = run(cfg, f64::INFINITY)?;

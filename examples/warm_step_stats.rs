@@ -8,6 +8,8 @@
 //!
 //! `cargo run --release --example warm_step_stats -- 1 5` (horizons; default 1 and 5).
 //! `--no-prediction` starts every warm SQP from the plain shifted candidate instead.
+//! `--line-search` backtracks in the warm SQP as the cold solves do
+//! (`ControllerSettings::warm_full_steps = false`).
 //! `--real-time` runs the certified real-time mode (one QP per warm step).
 //! `--noise SIGMA` adds seeded Gaussian noise of standard deviation SIGMA (m and rad) to the
 //! state after every step (`x_{k+1} = f(x_k, u_k) + w_k`), as a real robot's measurements are;
@@ -27,6 +29,8 @@ pub struct Config {
     pub noise: f64,
     pub real_time: bool,
     pub prediction: bool,
+    /// `ControllerSettings::warm_full_steps`.
+    pub full_steps: bool,
     /// `SqpSettings::time_budget` in microseconds.
     pub budget: Option<f64>,
 }
@@ -89,6 +93,7 @@ pub fn run(cfg: Config, far: f64) -> Result<(Stats, Stats), tmpc::Error> {
     ];
     let mut settings = ControllerSettings {
         warm_start_prediction: cfg.prediction,
+        warm_full_steps: cfg.full_steps,
         real_time: cfg.real_time,
         ..ControllerSettings::default()
     };
@@ -230,6 +235,7 @@ fn main() -> Result<(), tmpc::Error> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let prediction = !args.iter().any(|a| a == "--no-prediction");
     let real_time = args.iter().any(|a| a == "--real-time");
+    let full_steps = !args.iter().any(|a| a == "--line-search");
     let value = |flag: &str| {
         args.iter()
             .position(|a| a == flag)
@@ -251,8 +257,8 @@ fn main() -> Result<(), tmpc::Error> {
         horizons = vec![1, 5];
     }
     println!(
-        "warm_start_prediction = {prediction}, real_time = {real_time}, noise sigma = {noise:e}, \
-         time budget = {}",
+        "warm_start_prediction = {prediction}, warm_full_steps = {full_steps}, real_time = \
+         {real_time}, noise sigma = {noise:e}, time budget = {}",
         budget.map_or("none".to_string(), |b| format!("{b} µs"))
     );
     println!("{HEADER}");
@@ -262,6 +268,7 @@ fn main() -> Result<(), tmpc::Error> {
             noise,
             real_time,
             prediction,
+            full_steps,
             budget,
         };
         let (all, distant) = run(cfg, far.unwrap_or(f64::INFINITY))?;

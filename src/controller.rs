@@ -1607,9 +1607,10 @@ fn admissible_continuation(e: &SequenceEval, tol: f64) -> bool {
 /// this fraction of its size (max-norm over the inputs) since the step before. Along a smooth
 /// stretch of the loop the correction is systematic and brings the start close to the solution
 /// (steps at least 0.2 from x* under sigma = 1e-3 state noise: 2.3 SQP iterations at N = 1
-/// with it, 3.2 without); parked near x* under noise every step re-plans a small maneuver and
-/// the correction is as random as the noise, and adding it made 45 of 885 warm steps at N = 5
-/// run to the iteration cap (3 without it).
+/// with it, 3.2 without, measured before the full warm steps); parked near x* under noise every
+/// step re-plans a small maneuver and the correction is as random as the noise, and adding it
+/// made 45 of 885 warm steps at N = 5 run to the iteration cap (3 without it, with the line
+/// search of that build; 1 with full warm steps).
 pub(crate) const CORRECTION_SMOOTHNESS: f64 = 0.5;
 
 /// Unfinished multistart runs whose (multiple-shooting) violation is below this are continued.

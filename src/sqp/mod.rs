@@ -14,7 +14,9 @@
 //!
 //! # Globalization
 //! An l1 merit function `J(w) + rho (||c_eq(w)||_1 + sum max(0, c_in(w)))` with Armijo
-//! backtracking; `rho` grows to exceed the largest QP multiplier. When a linearization is
+//! backtracking; `rho` grows to exceed the largest QP multiplier. The controller's converged
+//! warm steps take full steps instead ([`crate::ControllerSettings::warm_full_steps`]), with
+//! the backtracking only where the full step's merit is not finite. When a linearization is
 //! inconsistent (Clarabel reports infeasibility), an elastic QP with l1-penalized slacks on the
 //! linearized dynamics and g rows is solved instead; Clarabel's output is used as a step only
 //! when its status is `Solved` (or `AlmostSolved`).
@@ -143,7 +145,8 @@ pub struct SqpSettings {
     pub qp_max_iterations: u32,
     /// Clarabel gap and feasibility tolerances.
     pub qp_tolerance: f64,
-    /// Armijo constant of the line search.
+    /// Armijo constant of the line search (the cold solves'; the controller's converged warm
+    /// steps take full steps, [`crate::ControllerSettings::warm_full_steps`]).
     pub armijo: f64,
     /// Smallest step length before the line search gives up.
     pub min_step: f64,
@@ -1262,7 +1265,8 @@ impl SqpSolver {
         let phi0 = cost + self.rho * m0;
         let dphi = gd + self.rho * (m1 - m0);
         // without descent (the QP at its accuracy floor) only the full step is tried: no
-        // creeping along a non-descent direction
+        // creeping along a non-descent direction (with `full` the full step is taken anyway
+        // where its merit is finite)
         let min_step = if dphi >= 0.0 {
             1.0
         } else {
@@ -1276,6 +1280,8 @@ impl SqpSolver {
             if self.merit_at_trial().is_finite() {
                 return Some((1.0, dphi));
             }
+            // not finite at alpha = 1: backtrack from 1/2
+            alpha = 0.5;
         }
         while alpha >= min_step {
             for i in 0..n_vars {

@@ -224,6 +224,15 @@ impl Screened {
 /// loses accuracy. The solution is checked against [`ACTIVE_SET_RESIDUAL`] either way.
 pub(super) const ACTIVE_SET_REGULARIZATION: f64 = 1e-12;
 
+/// Relative target of the active-set QP's iterative refinement: it stops once the KKT residual
+/// is below this times the largest entry of the KKT right-hand side (or when it stagnates), with
+/// no absolute target, so the target scales with the problem down to x*. Refining to
+/// stagnation instead (target 0) gave the same closed loops (values within 2.3e-13 relative,
+/// the same paths and SQP iterations, `examples/fingerprint.rs`) at 8–10 % more time per warm
+/// step; an absolute target of 1e-15 had made three near-x* steps of the Section VI loops end in
+/// `numerical_failure`.
+pub(super) const ACTIVE_SET_REFINEMENT_RELTOL: f64 = 1e-14;
+
 /// Largest residual of a row of the active-set QP (an equality row or an active row; in the
 /// row's units: m, rad, m/s) for its solution to be taken; otherwise the screened QP is solved.
 pub(super) const ACTIVE_SET_RESIDUAL: f64 = 1e-12;
@@ -263,13 +272,13 @@ impl ActiveSet {
             deadline: None,
         };
         // the solution is the initial point of Clarabel's iteration: refined, it meets the
-        // tolerances at once (without refinement two more iterations); refined until the
-        // refinement stagnates (no absolute or relative target), so that the linearized rows
-        // hold to rounding and not only to Clarabel's default 1e-12 (the SQP's feasibility
-        // floor near x*, where the costs are 1e-8 and smaller)
+        // tolerances at once (without refinement two more iterations); refined to a relative
+        // target only (see `ACTIVE_SET_REFINEMENT_RELTOL`), so that near x*, where the costs are
+        // 1e-8 and smaller, the linearized rows hold to rounding and not only to Clarabel's
+        // default absolute 1e-12 (the SQP's feasibility floor there)
         qp.settings.iterative_refinement_enable = true;
         qp.settings.iterative_refinement_abstol = 0.0;
-        qp.settings.iterative_refinement_reltol = 0.0;
+        qp.settings.iterative_refinement_reltol = ACTIVE_SET_REFINEMENT_RELTOL;
         qp.settings.static_regularization_constant = ACTIVE_SET_REGULARIZATION;
         Self {
             active: vec![false; qp.rows],

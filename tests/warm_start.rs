@@ -9,28 +9,26 @@ mod common;
 use common::paper_starts;
 use tmpc::{Controller, ControllerSettings, OcpSpec, SqpSettings, State, StepReport};
 
-/// The warm-step reports of the three Section VI loops (60 steps), with seeded state noise of
-/// size `sigma` after every step (projected back onto C).
-fn loops(n: usize, settings: ControllerSettings, sigma: f64) -> Vec<(State, StepReport)> {
+/// The reports of `passes` passes of the three Section VI loops (60 steps each; step index,
+/// measured state, report), with `noise` (one draw per state component) added to the state
+/// after every step and the position projected back onto C; without noise the loops are left
+/// as the model gives them.
+fn loops_with(
+    n: usize,
+    settings: ControllerSettings,
+    passes: usize,
+    mut noise: Option<&mut dyn FnMut() -> f64>,
+) -> Vec<(usize, State, StepReport)> {
     let mut ctrl = Controller::new(OcpSpec::paper(n), settings).unwrap();
-    let mut seed = 0x1234_5678u64;
-    let mut noise = move || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * sigma
-    };
     let mut out = Vec::new();
-    for x0 in paper_starts() {
+    for x0 in (0..passes).flat_map(|_| paper_starts()) {
         ctrl.reset();
         let mut x = x0;
         for k in 0..60 {
             let r = ctrl.step_report(&x).unwrap();
-            if k > 0 {
-                out.push((x, r));
-            }
+            out.push((k, x, r));
             x = ctrl.ocp().model().f(&x, &r.input);
-            if sigma > 0.0 {
+            if let Some(noise) = noise.as_mut() {
                 x += State::new(noise(), noise(), noise());
                 let p = ctrl.ocp().workspace().nearest_point(&x.xy());
                 x[0] = p[0];
@@ -39,6 +37,36 @@ fn loops(n: usize, settings: ControllerSettings, sigma: f64) -> Vec<(State, Step
         }
     }
     out
+}
+
+/// The warm-step reports of the three Section VI loops (60 steps), with seeded uniform state
+/// noise of size `sigma` after every step (projected back onto C).
+fn loops(n: usize, settings: ControllerSettings, sigma: f64) -> Vec<(State, StepReport)> {
+    let mut seed = 0x1234_5678u64;
+    let mut noise = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2.0 * sigma
+    };
+    let noise: Option<&mut dyn FnMut() -> f64> = if sigma > 0.0 { Some(&mut noise) } else { None };
+    loops_with(n, settings, 1, noise)
+        .into_iter()
+        .filter(|(k, _, _)| *k > 0)
+        .map(|(_, x, r)| (x, r))
+        .collect()
+}
+
+/// All reports of the five passes of `examples/warm_step_stats.rs` (its seeded Gaussian state
+/// noise of standard deviation `sigma`), cold steps included.
+fn gaussian_loops(
+    n: usize,
+    settings: ControllerSettings,
+    sigma: f64,
+) -> Vec<(usize, State, StepReport)> {
+    let mut normal = common::normal_source(0x5eed);
+    let mut noise = move || sigma * normal();
+    loops_with(n, settings, 5, Some(&mut noise))
 }
 
 fn with_sqp(sqp: SqpSettings) -> ControllerSettings {
@@ -189,27 +217,12 @@ fn a_slow_screened_qp_gives_way_to_the_full_qp() {
     // under Gaussian state noise of 1e-2 (the seeded source of examples/warm_step_stats.rs) a
     // screened QP (a shortcut) ran to Clarabel's cap of 200 iterations before the full QP was
     // solved (210 interior-point iterations in one warm step at N = 5); it is dropped after 50
-    let mut normal = common::normal_source(0x5eed);
-    let sigma = 1e-2;
-    let mut ctrl = Controller::new(OcpSpec::paper(5), ControllerSettings::default()).unwrap();
-    let mut most = 0;
-    for _ in 0..5 {
-        for x0 in paper_starts() {
-            ctrl.reset();
-            let mut x = x0;
-            for k in 0..60 {
-                let r = ctrl.step_report(&x).unwrap();
-                if k > 0 {
-                    most = most.max(r.sqp.qp_iterations);
-                }
-                x = ctrl.ocp().model().f(&x, &r.input);
-                x += State::new(sigma * normal(), sigma * normal(), sigma * normal());
-                let p = ctrl.ocp().workspace().nearest_point(&x.xy());
-                x[0] = p[0];
-                x[1] = p[1];
-            }
-        }
-    }
+    let most = gaussian_loops(5, ControllerSettings::default(), 1e-2)
+        .iter()
+        .filter(|(k, _, _)| *k > 0)
+        .map(|(_, _, r)| r.sqp.qp_iterations)
+        .max()
+        .unwrap_or(0);
     assert!(
         most < 200,
         "a warm step took {most} interior-point iterations"
@@ -260,38 +273,25 @@ fn noisy_steps_add_the_correction_only_while_it_is_smooth() {
 /// source of `examples/warm_step_stats.rs`, its five passes of the three loops.)
 #[test]
 fn full_warm_steps_keep_noisy_steps_off_the_iteration_cap() {
+    let settings = |full: bool| ControllerSettings {
+        warm_full_steps: full,
+        ..ControllerSettings::default()
+    };
     for n in [1, 5] {
         let capped = |full: bool| {
-            let settings = ControllerSettings {
-                warm_full_steps: full,
-                ..ControllerSettings::default()
-            };
-            let mut ctrl = Controller::new(OcpSpec::paper(n), settings).unwrap();
-            let mut normal = common::normal_source(0x5eed);
-            let sigma = 1e-3;
-            let mut count = 0;
-            for x0 in (0..5).flat_map(|_| paper_starts()) {
-                ctrl.reset();
-                let mut x = x0;
-                for k in 0..60 {
-                    let r = ctrl.step_report(&x).unwrap();
-                    // every step certified: the applied sequence is admissible
-                    assert!(
-                        r.max_violation <= 1e-7,
-                        "N={n}: applied violation {:.1e}",
-                        r.max_violation
-                    );
-                    if k > 0 && r.sqp.status == tmpc::SqpStatus::IterationLimit {
-                        count += 1;
-                    }
-                    x = ctrl.ocp().model().f(&x, &r.input);
-                    x += State::new(sigma * normal(), sigma * normal(), sigma * normal());
-                    let p = ctrl.ocp().workspace().nearest_point(&x.xy());
-                    x[0] = p[0];
-                    x[1] = p[1];
-                }
+            let reports = gaussian_loops(n, settings(full), 1e-3);
+            for (_, _, r) in &reports {
+                // every step certified: the applied sequence is admissible
+                assert!(
+                    r.max_violation <= 1e-7,
+                    "N={n}: applied violation {:.1e}",
+                    r.max_violation
+                );
             }
-            count
+            reports
+                .iter()
+                .filter(|(k, _, r)| *k > 0 && r.sqp.status == tmpc::SqpStatus::IterationLimit)
+                .count()
         };
         let (c_full, c_back) = (capped(true), capped(false));
         eprintln!("N={n}: capped {c_full} full, {c_back} backtracked");
@@ -302,14 +302,10 @@ fn full_warm_steps_keep_noisy_steps_off_the_iteration_cap() {
         // noise-free: the same closed loops, values to 1e-9 max(V, 1) and states to
         // accept_tolerance (near x* the OCP is degenerate: two converged runs can stop at points
         // a few 1e-9 apart along its flat directions, with values 1e-13 apart)
-        let run = |full: bool| {
-            let settings = ControllerSettings {
-                warm_full_steps: full,
-                ..ControllerSettings::default()
-            };
-            loops(n, settings, 0.0)
-        };
-        let (a, b) = (run(true), run(false));
+        let (a, b) = (
+            loops(n, settings(true), 0.0),
+            loops(n, settings(false), 0.0),
+        );
         for ((xa, ra), (xb, rb)) in a.iter().zip(&b) {
             assert!(
                 (xa - xb).amax() <= 1e-7,

@@ -1273,26 +1273,19 @@ impl SqpSolver {
             self.settings.min_step
         };
         let mut alpha = 1.0;
-        if full {
-            for i in 0..n_vars {
-                self.w_trial[i] = self.w[i] + self.d[i];
-            }
-            if self.merit_at_trial().is_finite() {
-                return Some((1.0, dphi));
-            }
-            // not finite at alpha = 1: backtrack from 1/2
-            alpha = 0.5;
-        }
         while alpha >= min_step {
             for i in 0..n_vars {
                 self.w_trial[i] = self.w[i] + alpha * self.d[i];
             }
             let phi = self.merit_at_trial();
+            // with `full`, the full step is taken wherever its merit is finite
+            let full_step = full && alpha == 1.0;
             if phi.is_finite()
-                && phi
-                    <= phi0
-                        + self.settings.armijo * alpha * dphi.min(0.0)
-                        + MERIT_ROUNDOFF * (1.0 + phi0.abs())
+                && (full_step
+                    || phi
+                        <= phi0
+                            + self.settings.armijo * alpha * dphi.min(0.0)
+                            + MERIT_ROUNDOFF * (1.0 + phi0.abs()))
             {
                 return Some((alpha, dphi));
             }

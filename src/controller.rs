@@ -1,86 +1,5 @@
-//! The MPC feedback law (19) with warm start and a certified fallback.
-//!
-//! * [`Controller::solve`] is a cold solve of OCP (18): a multistart from every Lemma 2 variant
-//!   of the guess (24), from guesses that already travel along each maneuver's path during
-//!   the first `N` steps at the wheel-speed limit (full and half speed) and from seeded random
-//!   perturbations of them (stopped as duplicates near a minimum already found), polished from
-//!   the best result with adjacent inputs swapped and from small perturbations; the best
-//!   admissible result wins (of two that tie to 1e-8 relative, the first found).
-//! * [`Controller::step`] returns `mu(x) = u*_0`. The *certified candidate* is the previous
-//!   sequence shifted by one step with the split of the proof of Theorem 6 (if `u_N ∉ U` it is
-//!   replaced by `alpha u_N`, `(1 - alpha) u_N` with `alpha u_N ∈ ∂U`), rolled out from the
-//!   measured state, if that is an admissible continuation (below; if only its end misses x*,
-//!   its four terminal inputs are first corrected by Gauss–Newton, [`crate::Ocp`]'s terminal
-//!   correction, as a measured state off the predicted one carries the maneuver off x*);
-//!   otherwise, and whenever the measured state is not the predicted one (within
-//!   [`ControllerSettings::nominal_tolerance`]), the cheapest of it and the admissible Lemma 2
-//!   guesses (24) from the measured state, one of which always exists (Lemma 2); within 1e-2 m
-//!   of the target also guesses (24) that end with a *near-target maneuver* (turn, drive to a
-//!   point on the target's heading line about `sqrt(offset)` away, turn, drive to x*), which
-//!   cost about the offset where a Lemma 2 maneuver still turns on the spot by up to `pi/2`
-//!   twice: a robot parked beside x* gets a small correction, not a re-parking. The SQP is
-//!   warm-started from the shift (re-anchored at the measured state when that is not the
-//!   predicted one); its result is applied only if it is admissible (an admissible
-//!   continuation suffices unless the step is nominal and the candidate admissible) and not
-//!   more expensive than the candidate, otherwise
-//!   the candidate is applied. So an admissible input is returned for every state in X∩E, and
-//!   at nominal steps `V(x_{k+1}) <= cost(candidate)`.
-//! * Remark 3: a heading outside E is brought into E by a shift of `2 pi j` (the robot's pose is
-//!   the same); reported in [`StepReport::heading_shift`]. Can be turned off.
-//!
-//! # Tolerances: the chain
-//! For a robot with a footprint radius `rho > 0` ([`crate::Robot::with_radius`]), C below
-//! stands for `C ⊖ disk(rho)` ([`crate::Ocp::workspace`], [`crate::Workspace::shrink`]), the
-//! convex polygon the OCP works on: every link holds for it as written, and since
-//! `p ∈ C ⊖ disk + SET_TOL` means that the disk around `p` reaches at most `SET_TOL` out of
-//! the room C, the chain keeps the robot's body in C to `SET_TOL`. The target's position must
-//! then lie in `C ⊖ disk` (its disk in C) to `TARGET_TOL`, and measured states are projected
-//! onto `C ⊖ disk`. For `rho = 0` nothing changes.
-//!
-//! A sequence is *admissible* when, rolled out with the exact model from the state the
-//! controller plans from, its inputs lie in U∩D (D only for the four terminal steps), every
-//! `g(x_k, u_k)` and every state `x_1 .. x_{N+4}` lies in X∩E, all to [`SET_TOL`] (1e-9, in
-//! metres, radians or the units of the input constraint), and `|x_{N+4} - x*|∞ <=`
-//! [`ControllerSettings::accept_tolerance`] (1e-7). It is an *admissible continuation* when its
-//! first step (`u_0`, `g(x_0, u_0)`, `x_1`: what the robot drives now) holds to `SET_TOL` and
-//! the rest of it (inequalities and the terminal equality) to `accept_tolerance`. The cold
-//! solve, the guesses (24) and the SQP's result at a nominal step whose candidate is admissible
-//! must be admissible; the shifted candidate and every other SQP result must be admissible
-//! continuations. A measured state `d` off the predicted one moves a plan that runs along a
-//! wall over it by about `d` times the distance still to travel: a strict test threw such a
-//! shift away for the guess (24) (the value doubles, the robot stands still for `N` steps) at
-//! offsets of 1e-9 (`tests/disturbed_edges.rs`). The links:
-//! 1. *Between samples*: `x_k`, `x_{k+1}` and `g` of the applied first step lie within
-//!    `SET_TOL` of C (admissible or a continuation), so the triangle of Lemma 1, and with it
-//!    the arc the robot drives, lies in the convex set `{p : a_i.p <= b_i + SET_TOL}`.
-//! 2. *The next state* is the plan's `x_1`, within `SET_TOL` of X∩E; a measured state within
-//!    `SET_TOL` is used as it is, so the loop of the exact model is always accepted.
-//! 3. *The continuation*: the shifted plan's states are the old plan's `x_2 .. x_{N+4}` (and
-//!    points on its arcs for the split of Theorem 6); at a step whose measured state is the
-//!    predicted one, the shift of an admissible plan is admissible (`x_{N+4}` itself is checked
-//!    against X∩E, so an admissible plan never ends slightly off a target on an edge or at a
-//!    vertex of C), which is what Theorem 6 needs; the SQP's result at a nominal step must be
-//!    admissible whenever the candidate is, so the plans of an undisturbed loop stay
-//!    admissible. The shift is checked at every step, and only as a continuation: the first
-//!    step it would drive to `SET_TOL`, the rest to `accept_tolerance`; a shift whose first
-//!    step leaves C (the robot on a wall, the offset pointing out of it) is not a candidate.
-//! 4. *Guess (24) always exists*: the robot stays at the measured state (within `SET_TOL`) and
-//!    a Lemma 2 maneuver, checked to `SET_TOL`, ends at x* up to rounding; the target must lie in
-//!    C to [`crate::TARGET_TOL`] = `SET_TOL / 2`, which leaves the other half for that rounding.
-//! 5. *Measured states slightly outside*: further than `SET_TOL` but at most
-//!    [`ControllerSettings::state_tolerance`] (1e-6) outside X∩E, the state is projected onto
-//!    X∩E ([`crate::Workspace::nearest_point`]; with Remark 3 off the heading is clamped to
-//!    `x3* ± pi`) and the plan starts there ([`StepReport::projection`]); the robot's true arc
-//!    is that plan's arc moved by at most the projection. Further out, `step` is an error
-//!    naming `x`.
-//! 6. *Nominal steps* (measured within `nominal_tolerance` = 1e-8 of the predicted state) try
-//!    the shift first; `nominal_tolerance <= accept_tolerance` is enforced, since a shift rolled
-//!    out from a state `d` away misses x* by about `d`.
-//!
-//! [`ControllerSettings::validate`] rejects settings that would open the chain:
-//! `accept_tolerance` outside `[sqp.feasibility_tolerance,` [`MAX_ACCEPT_TOLERANCE`]`]`,
-//! `nominal_tolerance > accept_tolerance`, `state_tolerance` outside `[SET_TOL,`
-//! [`MAX_STATE_TOLERANCE`]`]`.
+//! The MPC feedback law (19) with warm start and a certified fallback (documented on
+//! [`Controller`], which the crate re-exports).
 
 use crate::error::{check_all_finite, Error, Result};
 use crate::maneuver::{
@@ -422,7 +341,96 @@ pub struct StepReport {
     pub beta_satisfies_theorem: bool,
 }
 
-/// The tailored MPC controller: OCP (18), its SQP solver and the feedback law (19).
+/// The tailored MPC controller: OCP (18), its SQP solver and the feedback law (19), with warm
+/// start and a certified fallback.
+///
+/// * [`Controller::solve`] is a cold solve of OCP (18): a multistart from every Lemma 2 variant
+///   of the guess (24), from guesses that already travel along each maneuver's path during
+///   the first `N` steps at the wheel-speed limit (full and half speed) and from seeded random
+///   perturbations of them (stopped as duplicates near a minimum already found), polished from
+///   the best result with adjacent inputs swapped and from small perturbations; the best
+///   admissible result wins (of two that tie to 1e-8 relative, the first found).
+/// * [`Controller::step`] returns `mu(x) = u*_0`. The *certified candidate* is the previous
+///   sequence shifted by one step with the split of the proof of Theorem 6 (if `u_N ∉ U` it is
+///   replaced by `alpha u_N`, `(1 - alpha) u_N` with `alpha u_N ∈ ∂U`), rolled out from the
+///   measured state, if that is an admissible continuation (below; if only its end misses x*,
+///   its four terminal inputs are first corrected by Gauss–Newton, [`crate::Ocp`]'s terminal
+///   correction, as a measured state off the predicted one carries the maneuver off x*);
+///   otherwise, and whenever the measured state is not the predicted one (within
+///   [`ControllerSettings::nominal_tolerance`]), the cheapest of it and the admissible Lemma 2
+///   guesses (24) from the measured state, one of which always exists (Lemma 2); within 1e-2 m
+///   of the target also guesses (24) that end with a *near-target maneuver* (turn, drive to a
+///   point on the target's heading line about `sqrt(offset)` away, turn, drive to x*), which
+///   cost about the offset where a Lemma 2 maneuver still turns on the spot by up to `pi/2`
+///   twice: a robot parked beside x* gets a small correction, not a re-parking. The SQP is
+///   warm-started from the shift (re-anchored at the measured state when that is not the
+///   predicted one); its result is applied only if it is admissible (an admissible
+///   continuation suffices unless the step is nominal and the candidate admissible) and not
+///   more expensive than the candidate, otherwise
+///   the candidate is applied. So an admissible input is returned for every state in X∩E, and
+///   at nominal steps `V(x_{k+1}) <= cost(candidate)`.
+/// * Remark 3: a heading outside E is brought into E by a shift of `2 pi j` (the robot's pose is
+///   the same); reported in [`StepReport::heading_shift`]. Can be turned off.
+///
+/// # Tolerances: the chain
+/// For a robot with a footprint radius `rho > 0` ([`crate::Robot::with_radius`]), C below
+/// stands for `C ⊖ disk(rho)` ([`crate::Ocp::workspace`], [`crate::Workspace::shrink`]), the
+/// convex polygon the OCP works on: every link holds for it as written, and since
+/// `p ∈ C ⊖ disk + SET_TOL` means that the disk around `p` reaches at most `SET_TOL` out of
+/// the room C, the chain keeps the robot's body in C to `SET_TOL`. The target's position must
+/// then lie in `C ⊖ disk` (its disk in C) to `TARGET_TOL`, and measured states are projected
+/// onto `C ⊖ disk`. For `rho = 0` nothing changes.
+///
+/// A sequence is *admissible* when, rolled out with the exact model from the state the
+/// controller plans from, its inputs lie in U∩D (D only for the four terminal steps), every
+/// `g(x_k, u_k)` and every state `x_1 .. x_{N+4}` lies in X∩E, all to [`SET_TOL`] (1e-9, in
+/// metres, radians or the units of the input constraint), and `|x_{N+4} - x*|∞ <=`
+/// [`ControllerSettings::accept_tolerance`] (1e-7). It is an *admissible continuation* when its
+/// first step (`u_0`, `g(x_0, u_0)`, `x_1`: what the robot drives now) holds to `SET_TOL` and
+/// the rest of it (inequalities and the terminal equality) to `accept_tolerance`. The cold
+/// solve, the guesses (24) and the SQP's result at a nominal step whose candidate is admissible
+/// must be admissible; the shifted candidate and every other SQP result must be admissible
+/// continuations. A measured state `d` off the predicted one moves a plan that runs along a
+/// wall over it by about `d` times the distance still to travel: a strict test threw such a
+/// shift away for the guess (24) (the value doubles, the robot stands still for `N` steps) at
+/// offsets of 1e-9 (`tests/disturbed_edges.rs`). The links:
+/// 1. *Between samples*: `x_k`, `x_{k+1}` and `g` of the applied first step lie within
+///    `SET_TOL` of C (admissible or a continuation), so the triangle of Lemma 1, and with it
+///    the arc the robot drives, lies in the convex set `{p : a_i.p <= b_i + SET_TOL}`.
+/// 2. *The next state* is the plan's `x_1`, within `SET_TOL` of X∩E; a measured state within
+///    `SET_TOL` is used as it is, so the loop of the exact model is always accepted (and the
+///    arc it drives is checked from the true state). The warm SQP alone starts from its
+///    projection onto C: from a state up to `SET_TOL` outside, the first step's `g(x_0, u_0)`
+///    (`= x_0` at `u_0 = 0`) would use up all of the SQP's feasibility tolerance (as large as
+///    `SET_TOL`), a near-infeasible linearization at a target on a vertex of C (parked there
+///    under offsets of 1e-9, 103 of 472 warm steps at their iteration cap, now 0,
+///    `tests/disturbed_edges.rs`); its result is certified from the state itself, as always.
+/// 3. *The continuation*: the shifted plan's states are the old plan's `x_2 .. x_{N+4}` (and
+///    points on its arcs for the split of Theorem 6); at a step whose measured state is the
+///    predicted one, the shift of an admissible plan is admissible (`x_{N+4}` itself is checked
+///    against X∩E, so an admissible plan never ends slightly off a target on an edge or at a
+///    vertex of C), which is what Theorem 6 needs; the SQP's result at a nominal step must be
+///    admissible whenever the candidate is, so the plans of an undisturbed loop stay
+///    admissible. The shift is checked at every step, and only as a continuation: the first
+///    step it would drive to `SET_TOL`, the rest to `accept_tolerance`; a shift whose first
+///    step leaves C (the robot on a wall, the offset pointing out of it) is not a candidate.
+/// 4. *Guess (24) always exists*: the robot stays at the measured state (within `SET_TOL`) and
+///    a Lemma 2 maneuver, checked to `SET_TOL`, ends at x* up to rounding; the target must lie in
+///    C to [`crate::TARGET_TOL`] = `SET_TOL / 2`, which leaves the other half for that rounding.
+/// 5. *Measured states slightly outside*: further than `SET_TOL` but at most
+///    [`ControllerSettings::state_tolerance`] (1e-6) outside X∩E, the state is projected onto
+///    X∩E ([`crate::Workspace::nearest_point`]; with Remark 3 off the heading is clamped to
+///    `x3* ± pi`) and the plan starts there ([`StepReport::projection`]); the robot's true arc
+///    is that plan's arc moved by at most the projection. Further out, `step` is an error
+///    naming `x`.
+/// 6. *Nominal steps* (measured within `nominal_tolerance` = 1e-8 of the predicted state) try
+///    the shift first; `nominal_tolerance <= accept_tolerance` is enforced, since a shift rolled
+///    out from a state `d` away misses x* by about `d`.
+///
+/// [`ControllerSettings::validate`] rejects settings that would open the chain:
+/// `accept_tolerance` outside `[sqp.feasibility_tolerance,` [`MAX_ACCEPT_TOLERANCE`]`]`,
+/// `nominal_tolerance > accept_tolerance`, `state_tolerance` outside `[SET_TOL,`
+/// [`MAX_STATE_TOLERANCE`]`]`.
 pub struct Controller {
     ocp: Ocp,
     settings: ControllerSettings,
@@ -1287,9 +1295,18 @@ impl Controller {
         // certified); the real-time mode's one step keeps the line search
         self.solver
             .set_full_warm_steps(self.settings.warm_full_steps && !self.settings.real_time);
+        // the SQP starts from xs moved onto C if it lies outside (within SET_TOL: used as it
+        // is, see link 2), so that its OCP starts feasible; the result is certified from xs
+        let ws = self.ocp.workspace();
+        let mut start = *xs;
+        if ws.max_constraint(&xs.xy()) > 0.0 {
+            let p = ws.nearest_point(&xs.xy());
+            start[0] = p[0];
+            start[1] = p[1];
+        }
         let report = self
             .solver
-            .run(xs, &self.guess_u, Some(&self.guess_x), cap, multipliers);
+            .run(&start, &self.guess_u, Some(&self.guess_x), cap, multipliers);
         self.solver.set_elastic_after_shortcut(true);
         self.solver.set_full_warm_steps(false);
         report

@@ -15,7 +15,7 @@ pub const SET_TOL: f64 = 1e-9;
 
 /// Tolerance of the target's position in C (m): half of [`SET_TOL`]. An admissible plan ends in
 /// X∩E to [`SET_TOL`] (its last state is checked like every other; a continuation's only to
-/// `accept_tolerance`, see [`crate::controller`]), and the guess (24) ends at x* up to
+/// `accept_tolerance`, see [`crate::Controller`]), and the guess (24) ends at x* up to
 /// rounding; the other half is left for that rounding, so that guess (24) is always admissible.
 pub const TARGET_TOL: f64 = 0.5 * SET_TOL;
 

@@ -367,3 +367,74 @@ fn a_parked_robot_measured_beside_x_star_gets_a_small_candidate() {
         assert!(rep.value <= rep.candidate_cost);
     }
 }
+
+/// The Section VI robot and weights in a triangle, the target on a vertex with its heading
+/// along the next edge (the edges study's `polygon_vertex:p0:t1`).
+fn vertex_controller(n: usize) -> Controller {
+    let v = [
+        (-0.080_266_750_975_287_18, 1.699_950_423_689_285_3),
+        (-1.453_528_319_801_834_5, -1.181_662_202_030_954_5),
+        (0.883_310_391_011_246_5, -1.304_086_755_461_621_3),
+    ]
+    .map(|(x, y)| nalgebra::Vector2::new(x, y));
+    let spec = OcpSpec {
+        workspace: Workspace::polygon(&v).unwrap(),
+        target: State::new(v[0][0], v[0][1], 2.696_872_194_562_42),
+        ..OcpSpec::paper(n)
+    };
+    let settings = ControllerSettings {
+        state_tolerance: 1e-6,
+        ..ControllerSettings::default()
+    };
+    Controller::new(spec, settings).expect("a valid controller")
+}
+
+/// A robot parked at a target on a vertex of C and measured 1e-9 off it in random directions
+/// (half of the measured states lie outside C, within `SET_TOL`, and are used as they are): it
+/// stays parked, and the warm steps do not run to their caps. The build before starting the
+/// warm SQP from such a state's projection onto C (and capping the warm full QP, stopping
+/// stalled full-step runs) ran 170 of these 472 warm steps to the cap of 10 SQP iterations and
+/// one to 2,121 interior-point iterations (its full QPs ran to Clarabel's cap of 200): its
+/// OCPs started from states whose `g(x_0, 0) = x_0` lay outside C by up to the SQP's own
+/// feasibility tolerance, a near-infeasible linearization. Without that projection (with the
+/// cap and the stall stop): 103 steps at the cap, up to 346 interior-point iterations.
+#[test]
+fn a_robot_parked_on_a_vertex_stays_parked_cheaply() {
+    let n = 3;
+    let mut ctrl = vertex_controller(n);
+    let target = *ctrl.ocp().target();
+    let cap = ctrl.settings().warm_max_iterations;
+    let (mut steps, mut at_cap, mut iterations, mut qp_max) = (0, 0, 0, 0);
+    let mut worst: f64 = 0.0;
+    for seed in 0..8u64 {
+        ctrl.reset();
+        let mut rng = Uniform(0x7e27 ^ seed << 8);
+        let mut x = target;
+        for k in 0..60 {
+            let m = x + rng.offset(1e-9);
+            let rep = ctrl.step_report(&m).unwrap();
+            if k > 0 {
+                steps += 1;
+                at_cap += usize::from(rep.sqp.iterations >= cap);
+                iterations += rep.sqp.iterations;
+                qp_max = qp_max.max(rep.sqp.qp_iterations);
+            }
+            x = ctrl.ocp().model().f(&x, &rep.input);
+            let mut d = x - target;
+            d[2] = (d[2] + PI).rem_euclid(2.0 * PI) - PI;
+            worst = worst.max(d.amax());
+        }
+    }
+    eprintln!(
+        "ZZ steps {steps} at cap {at_cap} iterations {iterations} qp max {qp_max} worst {worst:e}"
+    );
+    assert!(worst <= 1e-7, "the parked robot moved {worst:e} from x*");
+    assert!(
+        at_cap <= steps / 50 && iterations <= 2 * steps,
+        "{at_cap} of {steps} warm steps at the cap of {cap}, {iterations} SQP iterations"
+    );
+    assert!(
+        qp_max <= 200,
+        "a warm step took {qp_max} interior-point iterations"
+    );
+}

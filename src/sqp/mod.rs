@@ -97,6 +97,19 @@ pub const SCREEN_MARGIN: f64 = 1e-6;
 /// ms with this cap, the same results).
 pub(crate) const SCREENED_MAX_ITERATIONS: u32 = 50;
 
+/// Clarabel iteration cap of the full QP in a warm solve (one started from warm multipliers;
+/// at most [`SqpSettings::qp_max_iterations`]): a full QP not converged by then counts as
+/// failed and the elastic QP is solved instead. Near-infeasible linearizations run to any cap
+/// without a verdict: along 40 seeded loops of a robot driving to a target on a vertex of C
+/// and parking there under measured offsets of 1e-9 (N = 3, 120 steps each), 356 of 11,334
+/// warm full QPs ran to the cap of 200 (`MaxIterations` or `AlmostPrimalInfeasible`, 3-5 ms
+/// each) and 8 converged after more than 50 iterations; with this cap 375 are cut, and 8 of
+/// the 10,921 that converge need 40-50 iterations. Along the Section VI loops the warm steps
+/// reach the full QP 5 times (sigma = 1e-2, each under 30 iterations; never noise-free or at
+/// sigma <= 1e-3): the closed loops are the same. The cold multistart keeps
+/// [`SqpSettings::qp_max_iterations`].
+pub(crate) const WARM_QP_MAX_ITERATIONS: u32 = 50;
+
 /// How many times the active-set QP's active set is updated (rows with negative multipliers
 /// out, violated rows in) before the screened QP is solved instead. Each update is one more
 /// Clarabel solve at its initial point (one factorization), so ten cost about one
@@ -110,6 +123,18 @@ pub(crate) const ACTIVE_SET_UPDATES: usize = 10;
 /// [`crate::ControllerSettings`]: `multistart_iterations`, `multistart_perturbation_iterations`,
 /// `warm_max_iterations`).
 pub const MAX_ITERATIONS: usize = 100_000;
+
+/// A full-step run ([`SqpSolver::set_full_warm_steps`]) has stalled when its QP step moves no
+/// variable by more than this multiple of the unit roundoff of the iterate's largest entry: the
+/// next iterate, hence the next QP, is the same up to rounding, so the run stops
+/// ([`SqpStatus::NumericalFailure`]) instead of repeating it to the iteration cap (the line
+/// search of the other runs rejects such a step). It happens where the QP's accuracy floor
+/// leaves a violation just above [`SqpSettings::feasibility_tolerance`]: from a start outside C
+/// by nearly that much (the fixed start rows violated by 1.1e-9, steps of 2e-16 ... 9e-16 for 8
+/// iterations), and along the warm steps of a robot driving to a target on a vertex of C and
+/// parking there (measured offsets of 1e-9, 20 loops of 120 steps: 43 / 76 / 85 runs stalled
+/// at N = 1 / 3 / 5); never along the Section VI loops (noise-free or under noise).
+pub(crate) const STALLED_STEP: f64 = 64.0 * f64::EPSILON;
 
 /// How many times the augmentation weight `mu` is raised (x100) before falling back.
 pub(crate) const AUGMENTATION_ATTEMPTS: usize = 3;
@@ -483,6 +508,7 @@ impl SqpSolver {
         let mut active_qp = ActiveSet::new(&screened, lay.n_eq);
         let (mut qp, mut eqp) = (qp, eqp);
         let qp_deadline = QpDeadline::new();
+        qp.cappable();
         for q in [&mut qp, &mut eqp, &mut screened.qp, &mut active_qp.qp] {
             prebuild(q);
             attach_deadline(q, &qp_deadline);
@@ -779,6 +805,11 @@ impl SqpSolver {
         let mut faults = FaultCounter::new(self.settings.faults.qp_failure_period);
         let mut have_multipliers = warm_multipliers;
         let full_steps = self.full_warm_steps && warm_multipliers;
+        self.qp.set_iteration_cap(if warm_multipliers {
+            WARM_QP_MAX_ITERATIONS
+        } else {
+            u32::MAX
+        });
         loop {
             let cost = self.evaluate(true, exact);
             let viol = self.violation();
@@ -825,6 +856,10 @@ impl SqpSolver {
                 report.status = SqpStatus::Converged;
                 break;
             }
+            if full_steps && self.step_stalled() {
+                report.status = SqpStatus::NumericalFailure;
+                break;
+            }
             self.update_merit_parameter(zmax, elastic);
             let Some((alpha, dphi)) = self.line_search(cost, full_steps) else {
                 report.status = SqpStatus::NumericalFailure;
@@ -848,6 +883,13 @@ impl SqpSolver {
         self.export_iterate();
         report.solve_time = start.elapsed();
         report
+    }
+
+    /// Whether the QP step `d` is at the rounding level of the iterate ([`STALLED_STEP`]).
+    fn step_stalled(&self) -> bool {
+        let scale = self.w.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
+        let step = self.d.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
+        step <= STALLED_STEP * scale
     }
 
     /// Set up the iterate of a solve: the given nodes (or the rollout of `inputs`), `x_0` and

@@ -9,7 +9,7 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -74,6 +74,26 @@ pub(super) struct Qp {
     /// The deadline its interior-point iterations stop at (shared with the other QPs of the
     /// SQP solver; attached by [`attach_deadline`]).
     pub(super) deadline: Option<QpDeadline>,
+    /// An iteration cap below the settings' `max_iter` that can change between solves
+    /// ([`Qp::set_iteration_cap`]; `None`: not capped).
+    pub(super) iteration_cap: Option<Arc<AtomicU32>>,
+}
+
+impl Qp {
+    /// Make the interior-point iterations cappable per solve ([`Qp::set_iteration_cap`]);
+    /// before [`attach_deadline`], which installs the cap with the deadline.
+    pub(super) fn cappable(&mut self) {
+        self.iteration_cap = Some(Arc::new(AtomicU32::new(u32::MAX)));
+    }
+
+    /// Cap the interior-point iterations of the next solves at `cap` (`u32::MAX`: the
+    /// settings' `max_iter` only): a solve not converged by then ends as failed (status
+    /// `CallbackTerminated`). Only for a [`Qp::cappable`] QP.
+    pub(super) fn set_iteration_cap(&self, cap: u32) {
+        if let Some(c) = &self.iteration_cap {
+            c.store(cap, Ordering::Relaxed);
+        }
+    }
 }
 
 /// A wall-clock deadline shared by the QPs of one SQP solver: Clarabel's termination callback
@@ -112,12 +132,19 @@ impl QpDeadline {
         }
     }
 
-    /// Install the deadline as `solver`'s termination callback (one allocation, at build).
-    fn install(&self, solver: &mut DefaultSolver<f64>) {
+    /// Install the deadline, and the iteration cap if any, as `solver`'s termination callback
+    /// (one allocation, at build). Clarabel calls it after each iteration's residuals, before
+    /// its own convergence test: the cap ends the iteration after `cap`, so a solve converged
+    /// within `cap` iterations is untouched.
+    fn install(&self, solver: &mut DefaultSolver<f64>, cap: Option<&Arc<AtomicU32>>) {
         let (base, nanos) = (self.base, Arc::clone(&self.nanos));
-        solver.set_termination_callback(move |_| {
+        let cap = cap.map(Arc::clone);
+        solver.set_termination_callback(move |info| {
             let d = nanos.load(Ordering::Relaxed);
-            d != u64::MAX && base.elapsed().as_nanos() >= u128::from(d)
+            let late = d != u64::MAX && base.elapsed().as_nanos() >= u128::from(d);
+            late || cap
+                .as_ref()
+                .is_some_and(|c| info.iterations > c.load(Ordering::Relaxed))
         });
     }
 }
@@ -126,7 +153,7 @@ impl QpDeadline {
 /// when it is built).
 pub(super) fn attach_deadline(qp: &mut Qp, deadline: &QpDeadline) {
     if let Some(solver) = qp.solver.as_mut() {
-        deadline.install(solver);
+        deadline.install(solver, qp.iteration_cap.as_ref());
     }
     qp.deadline = Some(deadline.clone());
 }
@@ -192,6 +219,7 @@ impl Screened {
             solver: None,
             settings: full.settings.clone(),
             deadline: None,
+            iteration_cap: None,
         };
         Self {
             qp,
@@ -270,6 +298,7 @@ impl ActiveSet {
             solver: None,
             settings: screened.qp.settings.clone(),
             deadline: None,
+            iteration_cap: None,
         };
         // the solution is the initial point of Clarabel's iteration: refined, it meets the
         // tolerances at once (without refinement two more iterations); refined to a relative
@@ -374,7 +403,7 @@ pub(super) fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
         match DefaultSolver::new(&p, &qp.q, &a, &qp.b, &qp.cones, qp.settings.clone()) {
             Ok(mut s) => {
                 if let Some(d) = qp.deadline.as_ref() {
-                    d.install(&mut s);
+                    d.install(&mut s, qp.iteration_cap.as_ref());
                 }
                 qp.solver = Some(s);
             }
@@ -482,6 +511,7 @@ impl SqpSolver {
             solver: None,
             settings: clarabel_settings(settings),
             deadline: None,
+            iteration_cap: None,
         }
     }
 }

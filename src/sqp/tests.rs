@@ -309,3 +309,123 @@ fn set_settings_keeps_the_screened_cap() {
     assert_eq!(solver.qp.settings.max_iter, 30);
     assert_eq!(solver.eqp.settings.max_iter, 30);
 }
+
+/// A start of an SQP run: `x0`, the inputs and the states.
+type Start = (State, Vec<Input>, Vec<State>);
+
+/// The warm starts of a robot driving from an edge of a triangle to a target on a vertex and
+/// parking there, measured `level` off the true state (random directions, seeded): for each
+/// step, the state the controller planned from and the previous plan shifted by one step (as
+/// a warm start: inputs with a zero appended, states ending at x*).
+fn vertex_warm_starts(n: usize, level: f64, seeds: u64) -> (Ocp, Vec<Start>) {
+    let v = [
+        (-0.080_266_750_975_287_18, 1.699_950_423_689_285_3),
+        (-1.453_528_319_801_834_5, -1.181_662_202_030_954_5),
+        (0.883_310_391_011_246_5, -1.304_086_755_461_621_3),
+    ]
+    .map(|(x, y)| nalgebra::Vector2::new(x, y));
+    let spec = OcpSpec {
+        workspace: crate::sets::Workspace::polygon(&v).unwrap(),
+        target: State::new(v[0][0], v[0][1], 2.696_872_194_562_42),
+        ..OcpSpec::paper(n)
+    };
+    let mut ctrl = Controller::new(spec.clone(), ControllerSettings::default()).unwrap();
+    let target = spec.target;
+    let mut out = Vec::new();
+    for seed in 0..seeds {
+        let mut state = 0x9e37_79b9_u64 ^ seed << 16;
+        let mut uniform = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        ctrl.reset();
+        let mut x = State::new(
+            0.214_150_636_283_806,
+            0.782_078_113_340_160_4,
+            -0.168_805_492_8,
+        );
+        let mut prev: Option<(Vec<Input>, Vec<State>)> = None;
+        for _ in 0..60 {
+            let d = State::new(uniform(), uniform(), uniform());
+            let m = x + d * (level / d.norm());
+            let u = ctrl.step(&m).unwrap();
+            let (pu, px) = ctrl.plan().unwrap();
+            if let Some((iu, ix)) = prev.take() {
+                let mut su = iu[1..].to_vec();
+                su.push(Input::zeros());
+                let mut sx = ix[1..].to_vec();
+                sx.push(target);
+                out.push((px[0], su, sx));
+            }
+            prev = Some((pu.to_vec(), px.to_vec()));
+            x = ctrl.ocp().model().f(&x, &u);
+        }
+    }
+    (Ocp::new(spec).unwrap(), out)
+}
+
+/// A full-step run whose QP step is at the rounding level of the iterate stops
+/// ([`STALLED_STEP`]) instead of repeating the same QP to the iteration cap. The starts are
+/// those of a robot parked on a vertex of C, moved `0.9 SET_TOL` out of C (as the controller
+/// used such states before it projected them): the QP then leaves the fixed start rows
+/// violated at its accuracy floor, just above the feasibility tolerance, with steps of 1e-16.
+#[test]
+fn a_stalled_full_step_run_stops_before_the_cap() {
+    let (ocp, starts) = vertex_warm_starts(3, 1e-9, 4);
+    let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+    solver.set_full_warm_steps(true);
+    let centre = ocp
+        .workspace()
+        .vertices()
+        .iter()
+        .sum::<nalgebra::Vector2<f64>>()
+        / 3.0;
+    let (x0, u, s) = &starts[0];
+    solver.run(x0, u, Some(s), 100, WarmMultipliers::Zero);
+    let mut stalled = 0;
+    for (x0, u, s) in &starts {
+        let out = (x0.xy() - centre).normalize() * (0.9 * crate::sets::SET_TOL);
+        let x0 = State::new(x0[0] + out[0], x0[1] + out[1], x0[2]);
+        let rep = solver.run(&x0, u, Some(s), 10, WarmMultipliers::Predicted);
+        if rep.status == SqpStatus::NumericalFailure && solver.step_stalled() {
+            stalled += 1;
+        }
+    }
+    // 34 of 236 (they ran to the cap of 10 before: 56 runs at the cap instead of 22)
+    assert!(stalled >= 20, "{stalled} stalled runs stopped");
+}
+
+/// The full QP of a warm run is capped at [`WARM_QP_MAX_ITERATIONS`] interior-point
+/// iterations (a QP not converged by then fails, and the elastic QP is solved), that of a cold
+/// run is not; a QP converged within the cap is untouched.
+#[test]
+fn the_warm_full_qp_is_capped_and_the_cold_one_is_not() {
+    let ocp = Ocp::new(OcpSpec::paper(5)).unwrap();
+    let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+    let (x0, inputs, states) = loop_plans(5, 1e-3).swap_remove(3);
+    let cap = |s: &SqpSolver| {
+        s.qp.iteration_cap
+            .as_ref()
+            .map(|c| c.load(std::sync::atomic::Ordering::Relaxed))
+    };
+    solver.run(&x0, &inputs, Some(&states), 1, WarmMultipliers::Zero);
+    assert_eq!(cap(&solver), Some(u32::MAX));
+    solver.run(&x0, &inputs, Some(&states), 1, WarmMultipliers::Shifted);
+    assert_eq!(cap(&solver), Some(WARM_QP_MAX_ITERATIONS));
+    // the other QPs carry no cap of their own
+    assert!(solver.eqp.iteration_cap.is_none() && solver.screened.qp.iteration_cap.is_none());
+    solver.evaluate(true, true);
+    solver.fill_qp(true);
+    solver.qp.set_iteration_cap(u32::MAX);
+    let (free, its) = solve_qp(&mut solver.qp);
+    assert_eq!(free, QpOutcome::Solved);
+    assert!(its >= 3, "{its} interior-point iterations");
+    solver.qp.set_iteration_cap(its as u32);
+    assert_eq!(solve_qp(&mut solver.qp), (free, its));
+    solver.qp.set_iteration_cap(2);
+    assert_eq!(solve_qp(&mut solver.qp), (QpOutcome::Failed, 3));
+    let status = solver.qp.solver.as_ref().unwrap().solution.status;
+    assert_eq!(status, SolverStatus::CallbackTerminated);
+}

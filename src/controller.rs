@@ -403,7 +403,7 @@ pub struct StepReport {
 ///    projection onto C: from a state up to `SET_TOL` outside, the first step's `g(x_0, u_0)`
 ///    (`= x_0` at `u_0 = 0`) would use up all of the SQP's feasibility tolerance (as large as
 ///    `SET_TOL`), a near-infeasible linearization at a target on a vertex of C (parked there
-///    under offsets of 1e-9, 103 of 472 warm steps at their iteration cap, now 0,
+///    under offsets of 1e-9, 132 of 472 warm steps at their iteration cap, now 0,
 ///    `tests/disturbed_edges.rs`); its result is certified from the state itself, as always.
 /// 3. *The continuation*: the shifted plan's states are the old plan's `x_2 .. x_{N+4}` (and
 ///    points on its arcs for the split of Theorem 6); at a step whose measured state is the
@@ -455,6 +455,9 @@ pub struct Controller {
     prev_corr_u: Vec<Input>,
     /// Whether the last two input corrections agree (see [`CORRECTION_SMOOTHNESS`]).
     corr_smooth: bool,
+    /// Where the last warm SQP started minus the state it is certified from (the move onto C
+    /// of a state within `SET_TOL` outside it; zero otherwise): its states carry this offset.
+    sqp_start_offset: State,
     /// The result of a warm step's SQP (terminal-corrected in real-time mode).
     result_u: Vec<Input>,
     /// Reused buffer of the Lemma 2 maneuvers of a warm step.
@@ -502,6 +505,7 @@ impl Controller {
             have_corr: false,
             prev_corr_u: vec![Input::zeros(); m],
             corr_smooth: false,
+            sqp_start_offset: State::zeros(),
             maneuver_buf: Vec::with_capacity(MAX_MANEUVERS),
             result_u: vec![Input::zeros(); m],
             guess_u: vec![Input::zeros(); m],
@@ -1304,6 +1308,7 @@ impl Controller {
             start[0] = p[0];
             start[1] = p[1];
         }
+        self.sqp_start_offset = start - xs;
         let report = self
             .solver
             .run(&start, &self.guess_u, Some(&self.guess_x), cap, multipliers);
@@ -1368,10 +1373,12 @@ impl Controller {
                     .fold(0.0_f64, |m, (a, b)| m.max((a - b).amax()));
                 self.corr_smooth = change <= CORRECTION_SMOOTHNESS * size;
             }
-            let states = if corrected {
-                &self.trial_x[..]
+            // the SQP's states start at its start (xs moved onto C), the unicycle's rollouts
+            // are translation invariant: moved back by the offset they start from xs
+            let (states, offset) = if corrected {
+                (&self.trial_x[..], State::zeros())
             } else {
-                self.solver.states()
+                (self.solver.states(), self.sqp_start_offset)
             };
             // the states relative to the base inputs rolled out from xs: a non-nominal base's
             // states start from the predicted state, and the plan the next step shifts already
@@ -1383,7 +1390,7 @@ impl Controller {
             }
             let reference = if nominal { &self.base_x } else { &self.guess_x };
             for ((c, s), x) in self.corr_x.iter_mut().zip(states).zip(reference) {
-                *c = s - x;
+                *c = s - offset - x;
             }
         }
         let (path, value, viol) = if use_sqp {

@@ -368,8 +368,9 @@ fn a_parked_robot_measured_beside_x_star_gets_a_small_candidate() {
     }
 }
 
-/// The Section VI robot and weights in a triangle, the target on a vertex with its heading
-/// along the next edge (the edges study's `polygon_vertex:p0:t1`).
+/// The Section VI robot and weights in a triangle, the target on a vertex with the heading of
+/// the outward normal of the edge it starts (the edges study's `polygon_vertex:p0:t1`,
+/// heading `into_next`).
 fn vertex_controller(n: usize) -> Controller {
     let v = [
         (-0.080_266_750_975_287_18, 1.699_950_423_689_285_3),
@@ -390,14 +391,14 @@ fn vertex_controller(n: usize) -> Controller {
 }
 
 /// A robot parked at a target on a vertex of C and measured 1e-9 off it in random directions
-/// (half of the measured states lie outside C, within `SET_TOL`, and are used as they are): it
+/// (most of the measured states lie outside C, within `SET_TOL`, and are used as they are): it
 /// stays parked, and the warm steps do not run to their caps. The build before starting the
 /// warm SQP from such a state's projection onto C (and capping the warm full QP, stopping
 /// stalled full-step runs) ran 170 of these 472 warm steps to the cap of 10 SQP iterations and
 /// one to 2,121 interior-point iterations (its full QPs ran to Clarabel's cap of 200): its
 /// OCPs started from states whose `g(x_0, 0) = x_0` lay outside C by up to the SQP's own
 /// feasibility tolerance, a near-infeasible linearization. Without that projection (with the
-/// cap and the stall stop): 103 steps at the cap, up to 346 interior-point iterations.
+/// cap and the stall stop): 132 steps at the cap, up to 631 interior-point iterations.
 #[test]
 fn a_robot_parked_on_a_vertex_stays_parked_cheaply() {
     let n = 3;
@@ -425,9 +426,6 @@ fn a_robot_parked_on_a_vertex_stays_parked_cheaply() {
             worst = worst.max(d.amax());
         }
     }
-    eprintln!(
-        "ZZ steps {steps} at cap {at_cap} iterations {iterations} qp max {qp_max} worst {worst:e}"
-    );
     assert!(worst <= 1e-7, "the parked robot moved {worst:e} from x*");
     assert!(
         at_cap <= steps / 50 && iterations <= 2 * steps,

@@ -108,7 +108,7 @@ pub(crate) const SCREENED_MAX_ITERATIONS: u32 = 50;
 /// reach the full QP 5 times (sigma = 1e-2, each under 30 iterations; never noise-free or at
 /// sigma <= 1e-3): the closed loops are the same. The cold multistart keeps
 /// [`SqpSettings::qp_max_iterations`].
-pub(crate) const WARM_QP_MAX_ITERATIONS: u32 = 50;
+pub const WARM_QP_MAX_ITERATIONS: u32 = 50;
 
 /// How many times the active-set QP's active set is updated (rows with negative multipliers
 /// out, violated rows in) before the screened QP is solved instead. Each update is one more
@@ -124,17 +124,20 @@ pub(crate) const ACTIVE_SET_UPDATES: usize = 10;
 /// `warm_max_iterations`).
 pub const MAX_ITERATIONS: usize = 100_000;
 
-/// A full-step run ([`SqpSolver::set_full_warm_steps`]) has stalled when its QP step moves no
-/// variable by more than this multiple of the unit roundoff of the iterate's largest entry: the
-/// next iterate, hence the next QP, is the same up to rounding, so the run stops
-/// ([`SqpStatus::NumericalFailure`]) instead of repeating it to the iteration cap (the line
-/// search of the other runs rejects such a step). It happens where the QP's accuracy floor
-/// leaves a violation just above [`SqpSettings::feasibility_tolerance`]: from a start outside C
-/// by nearly that much (the fixed start rows violated by 1.1e-9, steps of 2e-16 ... 9e-16 for 8
-/// iterations), and along the warm steps of a robot driving to a target on a vertex of C and
-/// parking there (measured offsets of 1e-9, 20 loops of 120 steps: 43 / 76 / 85 runs stalled
-/// at N = 1 / 3 / 5); never along the Section VI loops (noise-free or under noise).
-pub(crate) const STALLED_STEP: f64 = 64.0 * f64::EPSILON;
+/// A full-step run (the controller's warm solves, [`crate::ControllerSettings::warm_full_steps`])
+/// has stalled when its QP step moves no variable by more than this multiple of machine
+/// epsilon times the variable's own magnitude (at least 1): the iterate no longer changes, so
+/// the run stops ([`SqpStatus::NumericalFailure`]) instead of taking zero steps to the iteration
+/// cap (the line search of the other runs rejects such a step). The QP's accuracy floor then
+/// leaves the KKT residual just above [`SqpSettings::kkt_tolerance`] (1.0e-8 … 2.7e-5) or the
+/// violation just above [`SqpSettings::feasibility_tolerance`] (from a start outside C by nearly
+/// that much: the fixed start rows violated by 1.1e-9, steps of 2e-16 … 9e-16 for 8
+/// iterations). Along 20 seeded loops of a robot driving to a target on a vertex of C and
+/// parking there under measured offsets of 1e-9 (120 steps each), 43 / 63 / 74 runs stall at
+/// N = 1 / 3 / 5; without the stop, at N = 3, 269 instead of 226 warm steps end at the iteration
+/// cap and 3 more converge (the multipliers still change in zero steps). Never along the
+/// Section VI loops, noise-free or under noise.
+pub const STALLED_STEP: f64 = 64.0 * f64::EPSILON;
 
 /// How many times the augmentation weight `mu` is raised (x100) before falling back.
 pub(crate) const AUGMENTATION_ATTEMPTS: usize = 3;
@@ -166,7 +169,9 @@ pub struct SqpSettings {
     pub time_budget: Option<Duration>,
     /// Hessian approximation.
     pub hessian: HessianMode,
-    /// Clarabel iteration cap per QP.
+    /// Clarabel iteration cap per QP (the full QP of a warm solve, one started from warm
+    /// multipliers, stops at [`WARM_QP_MAX_ITERATIONS`] if that is lower, and the elastic QP
+    /// is solved instead).
     pub qp_max_iterations: u32,
     /// Clarabel gap and feasibility tolerances.
     pub qp_tolerance: f64,
@@ -301,7 +306,8 @@ pub enum SqpStatus {
     TimeLimit,
     /// Even the elastic QP had no solution.
     InfeasibleSubproblem,
-    /// The QP solver failed numerically or the line search found no descent.
+    /// The QP solver failed numerically, the line search found no descent, or (full steps
+    /// only) the QP step is at rounding level ([`STALLED_STEP`]).
     NumericalFailure,
 }
 
@@ -751,7 +757,9 @@ impl SqpSolver {
 
     /// [`SqpSolver::solve`] with an iteration cap that overrides
     /// [`SqpSettings::max_iterations`] for this call (if smaller), and the initial multipliers
-    /// (for a warm start from a shifted sequence; without a previous solve they are zero).
+    /// (for a warm start from a shifted sequence; without a previous solve they are zero). A
+    /// solve with warm multipliers caps its full QPs at [`WARM_QP_MAX_ITERATIONS`]
+    /// interior-point iterations.
     ///
     /// # Errors
     /// As [`SqpSolver::solve`].
@@ -885,11 +893,13 @@ impl SqpSolver {
         report
     }
 
-    /// Whether the QP step `d` is at the rounding level of the iterate ([`STALLED_STEP`]).
+    /// Whether the QP step `d` is at the rounding level of the iterate, every variable on its
+    /// own scale ([`STALLED_STEP`]).
     fn step_stalled(&self) -> bool {
-        let scale = self.w.iter().fold(1.0_f64, |m, v| m.max(v.abs()));
-        let step = self.d.iter().fold(0.0_f64, |m, v| m.max(v.abs()));
-        step <= STALLED_STEP * scale
+        self.d
+            .iter()
+            .zip(&self.w)
+            .all(|(d, w)| d.abs() <= STALLED_STEP * w.abs().max(1.0))
     }
 
     /// Set up the iterate of a solve: the given nodes (or the rollout of `inputs`), `x_0` and

@@ -367,10 +367,11 @@ fn vertex_warm_starts(n: usize, level: f64, seeds: u64) -> (Ocp, Vec<Start>) {
 }
 
 /// A full-step run whose QP step is at the rounding level of the iterate stops
-/// ([`STALLED_STEP`]) instead of repeating the same QP to the iteration cap. The starts are
-/// those of a robot parked on a vertex of C, moved `0.9 SET_TOL` out of C (as the controller
-/// used such states before it projected them): the QP then leaves the fixed start rows
-/// violated at its accuracy floor, just above the feasibility tolerance, with steps of 1e-16.
+/// ([`STALLED_STEP`]) instead of taking zero steps to the iteration cap. The starts are those
+/// of a robot driving to a target on a vertex of C and parking there, moved `0.9 SET_TOL` out
+/// of C (as the controller's warm SQP started from such states before it started from their
+/// projection): the QP's accuracy floor then leaves the fixed start rows violated just above
+/// the feasibility tolerance, or the KKT residual above its tolerance, with steps of 1e-16.
 #[test]
 fn a_stalled_full_step_run_stops_before_the_cap() {
     let (ocp, starts) = vertex_warm_starts(3, 1e-9, 4);
@@ -393,8 +394,8 @@ fn a_stalled_full_step_run_stops_before_the_cap() {
             stalled += 1;
         }
     }
-    // 34 of 236 (they ran to the cap of 10 before: 56 runs at the cap instead of 22)
-    assert!(stalled >= 20, "{stalled} stalled runs stopped");
+    // 122 of 236 (without the stop 183 runs end at the cap of 10 instead of 54)
+    assert!(stalled >= 60, "{stalled} stalled runs stopped");
 }
 
 /// The full QP of a warm run is capped at [`WARM_QP_MAX_ITERATIONS`] interior-point
@@ -411,9 +412,11 @@ fn the_warm_full_qp_is_capped_and_the_cold_one_is_not() {
             .map(|c| c.load(std::sync::atomic::Ordering::Relaxed))
     };
     solver.run(&x0, &inputs, Some(&states), 1, WarmMultipliers::Zero);
-    assert_eq!(cap(&solver), Some(u32::MAX));
     solver.run(&x0, &inputs, Some(&states), 1, WarmMultipliers::Shifted);
     assert_eq!(cap(&solver), Some(WARM_QP_MAX_ITERATIONS));
+    // a cold run after a warm one lifts the cap
+    solver.run(&x0, &inputs, Some(&states), 1, WarmMultipliers::Zero);
+    assert_eq!(cap(&solver), Some(u32::MAX));
     // the other QPs carry no cap of their own
     assert!(solver.eqp.iteration_cap.is_none() && solver.screened.qp.iteration_cap.is_none());
     solver.evaluate(true, true);

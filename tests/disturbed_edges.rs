@@ -236,6 +236,39 @@ fn offsets_of_1e_7_keep_the_plan_at_n3() {
     check_with(3, 1e-7, 24);
 }
 
+/// A plan that runs along a wall for 4 m: from the south-west corner of the box, on the west
+/// wall, to the target in the north-west corner facing into that wall (the edges study's
+/// `box_corner:nw:into_wall_b`, start at a vertex), offsets of 1e-7. Every step obeys
+/// the continuation rule ([`disturbed_loop`]) and every loop arrives: within 1e-3 of x* after 80
+/// steps. The plan's states, `g` points and first input lie on the boundaries of C and U at
+/// once, a degenerate QP: with Clarabel's default static regularization of 1e-8 and no
+/// iterative refinement most of its QPs ended `AlmostSolved`, rows off by 2e-9 … 8e-9, the
+/// SQP's result failed the certificate and the robot stood on the wall for most steps (before
+/// a warm run solved such QPs again accurately, `ACCURATE_REGULARIZATION`: 4 of these
+/// 12 loops ended 4.6e-3 … 2.4 from x* in the max-norm of the state, 42 … 69 of their 80 steps
+/// the fallback).
+#[test]
+fn a_robot_driving_along_a_wall_under_offsets_arrives() {
+    let target = State::new(-2.0, 2.0, PI);
+    let x0 = State::new(-2.0, -2.0, 5.893_647_018_379_915);
+    let mut far = Vec::new();
+    for level in [1e-7] {
+        for n in [1, 3, 5] {
+            let mut ctrl = corner_controller(target, n);
+            for seed in 0..4 {
+                let o = disturbed_loop(&mut ctrl, x0, level, 0xc0 ^ seed << 8);
+                if o.final_error > 1e-3 {
+                    far.push(format!(
+                        "N = {n}, offsets {level:e}, seed {seed}: {:e} from x* ({} fallbacks)",
+                        o.final_error, o.fallbacks
+                    ));
+                }
+            }
+        }
+    }
+    assert!(far.is_empty(), "{far:#?}");
+}
+
 /// Without offsets every applied plan is admissible (all of it to `SET_TOL`), and no value
 /// rises.
 #[test]

@@ -813,6 +813,11 @@ impl SqpSolver {
         let mut faults = FaultCounter::new(self.settings.faults.qp_failure_period);
         let mut have_multipliers = warm_multipliers;
         let full_steps = self.full_warm_steps && warm_multipliers;
+        // a warm run's full and elastic QPs ending `AlmostSolved` are solved again accurately
+        // (see `ACCURATE_REGULARIZATION`: at a wall their unrefined solutions were too coarse
+        // for the certificate; in the cold multistart the retry did harm)
+        self.qp.accurate_retry = warm_multipliers;
+        self.eqp.accurate_retry = warm_multipliers;
         self.qp.set_iteration_cap(if warm_multipliers {
             WARM_QP_MAX_ITERATIONS
         } else {

@@ -77,6 +77,9 @@ pub(super) struct Qp {
     /// An iteration cap below the settings' `max_iter` that can change between solves
     /// ([`Qp::set_iteration_cap`]; `None`: not capped).
     pub(super) iteration_cap: Option<Arc<AtomicU32>>,
+    /// Solve a QP that ends `AlmostSolved` again, accurately (see [`ACCURATE_REGULARIZATION`];
+    /// set per SQP run, for the full and elastic QPs of warm runs).
+    pub(super) accurate_retry: bool,
 }
 
 impl Qp {
@@ -220,6 +223,7 @@ impl Screened {
             settings: full.settings.clone(),
             deadline: None,
             iteration_cap: None,
+            accurate_retry: false,
         };
         Self {
             qp,
@@ -244,13 +248,34 @@ impl Screened {
     }
 }
 
-/// Clarabel's static regularization of the active-set QP (its default is 1e-8). Every row of
-/// that QP is an equality, so the regularization is the only error of its solution that the
-/// iterative refinement has to remove; at 1e-8 the refinement stagnates near x* (degenerate
-/// KKT systems) with the linearized rows off by 3e-11, which stalls the SQP's line search at
-/// costs of 1e-8. At 1e-12 the rows hold to 1e-21 there; at 1e-14 the factorization itself
-/// loses accuracy. The solution is checked against [`ACTIVE_SET_RESIDUAL`] either way.
-pub(super) const ACTIVE_SET_REGULARIZATION: f64 = 1e-12;
+/// Clarabel's static regularization of an accurate solve (its default, kept in the first solve
+/// of the interior-point QPs, is 1e-8): the constant added to the diagonal of the KKT matrix so
+/// that its LDL factorization needs no pivoting. Its error is removed only by iterative
+/// refinement, which is on in the accurate solves.
+/// * The active-set QP (every row an equality) always solves this way: at 1e-8 its refinement
+///   stagnated near x* (degenerate KKT systems) with the linearized rows off by 3e-11, which
+///   stalled the SQP's line search at costs of 1e-8; at 1e-12 the rows hold to 1e-21 there.
+///   The solution is checked against [`ACTIVE_SET_RESIDUAL`] either way.
+/// * The full and elastic QPs solve this way again when their first solve, without refinement,
+///   ends `AlmostSolved` (Clarabel's reduced tolerances: a primal residual up to 1e-4 relative).
+///   On degenerate QPs the unrefined regularization floors the residual: a plan along a wall of
+///   C (its states, `g` points and first input on the boundaries of C and U at once) under
+///   measured offsets of 1e-7 had most of its full QPs end `AlmostSolved` with rows off by
+///   2e-9 … 8e-9, above the SQP's `feasibility_tolerance` (1e-9) and the first step's `SET_TOL`
+///   (1e-9): the SQP ran to its cap, its result failed the certificate and the robot stood on
+///   the wall for most steps
+///   (`tests/disturbed_edges.rs::a_robot_driving_along_a_wall_under_offsets_arrives`: 4 of its
+///   12 loops ended 4.6e-3 … 2.4 from x*; over 36 such loops of a scratch study 16 never
+///   arrived at offsets of 1e-7 and 14 at 1e-6, now 0 and 3). Only in warm runs: in the cold
+///   multistart, the retry made the cold solve of a robot parked at a vertex of C (measured
+///   1e-9 off) end at a rotation of 0.56 rad instead of rest
+///   (`a_robot_parked_on_a_vertex_stays_parked_cheaply`). Solving every QP at 1e-12 from its
+///   first solve on did that too, and broke a full QP of the noisy Section VI loops (`Failed`). Along
+///   the Section VI loops no warm QP ends `AlmostSolved`: their paths are bit for bit the same
+///   (`examples/fingerprint.rs`).
+///
+/// At 1e-14 the factorization itself loses accuracy.
+pub(super) const ACCURATE_REGULARIZATION: f64 = 1e-12;
 
 /// Relative target of the active-set QP's iterative refinement: it stops once the KKT residual
 /// is below this times the largest entry of the KKT right-hand side (or when it stagnates), with
@@ -299,6 +324,7 @@ impl ActiveSet {
             settings: screened.qp.settings.clone(),
             deadline: None,
             iteration_cap: None,
+            accurate_retry: false,
         };
         // the solution is the initial point of Clarabel's iteration: refined, it meets the
         // tolerances at once (without refinement two more iterations); refined to a relative
@@ -308,7 +334,7 @@ impl ActiveSet {
         qp.settings.iterative_refinement_enable = true;
         qp.settings.iterative_refinement_abstol = 0.0;
         qp.settings.iterative_refinement_reltol = ACTIVE_SET_REFINEMENT_RELTOL;
-        qp.settings.static_regularization_constant = ACTIVE_SET_REGULARIZATION;
+        qp.settings.static_regularization_constant = ACCURATE_REGULARIZATION;
         Self {
             active: vec![false; qp.rows],
             qp,
@@ -386,8 +412,10 @@ pub(super) fn copy_into_elastic(qp: &Qp, eqp: &mut Qp) {
     scatter(&eqp.a_pat, &eqp.a_slots, &mut eqp.a_nz);
 }
 
-/// Solve a QP with Clarabel (building the solver on first use). Returns the outcome and the
-/// number of interior-point iterations.
+/// Solve a QP with Clarabel (building the solver on first use); a QP with
+/// [`Qp::accurate_retry`] set whose solve ends `AlmostSolved` is solved again accurately
+/// ([`ACCURATE_REGULARIZATION`]; if that fails, the first solve is repeated). Returns the
+/// outcome and the number of interior-point iterations (of all its solves).
 pub(super) fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
     if let Some(solver) = qp.solver.as_mut() {
         let ok = solver.update_P(&qp.p_nz).is_ok()
@@ -414,7 +442,28 @@ pub(super) fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
         return (QpOutcome::Failed, 0);
     };
     solver.solve();
-    let it = solver.solution.iterations as usize;
+    let mut it = solver.solution.iterations as usize;
+    if qp.accurate_retry && solver.solution.status == SolverStatus::AlmostSolved {
+        // the first solve met only the reduced tolerances: again, accurately (the settings
+        // changed in place and back, no allocation; see `ACCURATE_REGULARIZATION`)
+        let first = &qp.settings;
+        let s = solver.settings_mut();
+        s.static_regularization_constant = ACCURATE_REGULARIZATION;
+        s.iterative_refinement_enable = true;
+        solver.solve();
+        it += solver.solution.iterations as usize;
+        let s = solver.settings_mut();
+        s.static_regularization_constant = first.static_regularization_constant;
+        s.iterative_refinement_enable = first.iterative_refinement_enable;
+        if !matches!(
+            solver.solution.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        ) {
+            // the accurate solve failed: the first solve's result again (the same solve)
+            solver.solve();
+            it += solver.solution.iterations as usize;
+        }
+    }
     let out = match solver.solution.status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => {
             if solver.solution.x.iter().all(|v| v.is_finite()) {
@@ -512,6 +561,7 @@ impl SqpSolver {
             settings: clarabel_settings(settings),
             deadline: None,
             iteration_cap: None,
+            accurate_retry: false,
         }
     }
 }

@@ -31,6 +31,7 @@ static GLOBAL: Counting = Counting;
 fn warm_steps_do_not_allocate() {
     warm_nominal_step_does_not_allocate();
     warm_noisy_step_does_not_allocate();
+    warm_step_along_a_wall_does_not_allocate();
 }
 
 fn warm_nominal_step_does_not_allocate() {
@@ -95,4 +96,39 @@ fn warm_noisy_step_does_not_allocate() {
             "N={n}: allocations per noisy warm step {counted:?}"
         );
     }
+}
+
+/// Warm steps of a plan along a wall under measured offsets of 1e-7 (`tests/disturbed_edges.rs`,
+/// `a_robot_driving_along_a_wall_under_offsets_arrives`): their full QPs often end
+/// `AlmostSolved` and are solved again accurately, with the settings changed in place (Clarabel
+/// patch 5), the first solution kept in buffers of the build.
+fn warm_step_along_a_wall_does_not_allocate() {
+    use std::f64::consts::PI;
+    let spec = OcpSpec {
+        target: State::new(-2.0, 2.0, PI),
+        ..OcpSpec::paper(3)
+    };
+    let settings = ControllerSettings {
+        state_tolerance: 1e-6,
+        ..ControllerSettings::default()
+    };
+    let mut c = Controller::new(spec, settings).unwrap();
+    let mut x = State::new(-2.0, -2.0, 5.893_647_018_379_915);
+    let mut counted = Vec::new();
+    for k in 0..25 {
+        // offsets of 1e-7 in a direction that turns with k (out of the wall and back, and in
+        // heading), never further than 1e-6 outside C
+        let a = 2.399_963 * k as f64;
+        let m = x + State::new(-a.cos().abs(), a.sin(), (1.7 * a).cos()) * 1e-7;
+        let before = ALLOCS.load(Ordering::SeqCst);
+        let u = c.step(&m).unwrap();
+        if k >= 3 {
+            counted.push(ALLOCS.load(Ordering::SeqCst) - before);
+        }
+        x = c.ocp().model().f(&x, &u);
+    }
+    assert!(
+        counted.iter().all(|&a| a == 0),
+        "allocations per warm step along the wall {counted:?}"
+    );
 }

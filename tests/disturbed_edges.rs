@@ -269,6 +269,59 @@ fn a_robot_driving_along_a_wall_under_offsets_arrives() {
     assert!(far.is_empty(), "{far:#?}");
 }
 
+/// On a wall with the measured heading pointing out of C by `delta`, a step that drives a
+/// distance `s` has its `g` (the tangents' intersection of Lemma 1, on the tangent at `x_0` at
+/// least `s / 2` from it) at least `(s / 2) sin(delta)` outside C: no step longer than
+/// `2 SET_TOL / sin(delta)` is admissible (2 mm at `delta` = 1e-6; 2 µm at 1e-3). Checked over
+/// random inputs with the library's `aux_point`, and at the controller: its first input there
+/// is a turn on the spot or a creep within that bound, never the full-speed step along the
+/// wall that the same state with the heading along the wall gets.
+#[test]
+fn on_a_wall_with_the_heading_pointing_out_the_first_step_turns_or_creeps() {
+    let dt = 0.5;
+    let ws = Workspace::rectangle(-2.0, 2.0, -2.0, 2.0).unwrap();
+    for delta in [1e-6, 1e-3] {
+        // on the west wall, driving north backwards: heading -pi/2 + delta, motion (-sin, cos)
+        let x = State::new(-2.0, 0.0, -0.5 * PI + delta);
+        let bound = 2.0 * SET_TOL / delta.sin();
+        let mut rng = Uniform(0x9a11 ^ delta.to_bits());
+        let mut checked = 0;
+        for _ in 0..20_000 {
+            let u = tmpc::Input::new(-0.25 * rng.next(), 2.0 * rng.next() - 1.0);
+            let s = u[0].abs() * dt;
+            if s <= bound * (1.0 + 1e-6) {
+                continue;
+            }
+            let g = tmpc::aux_point(dt, &x, &u).unwrap();
+            let out = ws.max_constraint(&g);
+            assert!(
+                out >= 0.5 * s * delta.sin() - 1e-14 && out > SET_TOL,
+                "delta {delta:e}, u {u:?}: g only {out:e} outside"
+            );
+            checked += 1;
+        }
+        assert!(checked > 10_000);
+    }
+    // the controller: target at the north-west corner, the robot on the west wall
+    let target = State::new(-2.0, 2.0, PI);
+    for n in [1, 3] {
+        let mut ctrl = corner_controller(target, n);
+        let along = ctrl.step(&State::new(-2.0, 0.0, -0.5 * PI)).unwrap();
+        assert!(along[0] < -0.2, "N = {n}: along the wall {along:?}");
+        for delta in [1e-6, 1e-3] {
+            ctrl.reset();
+            let u = ctrl
+                .step(&State::new(-2.0, 0.0, -0.5 * PI + delta))
+                .unwrap();
+            let bound = 2.0 * SET_TOL / delta.sin();
+            assert!(
+                u[0].abs() * dt <= bound * (1.0 + 1e-6),
+                "N = {n}, delta {delta:e}: {u:?} drives past {bound:e} m"
+            );
+        }
+    }
+}
+
 /// Without offsets every applied plan is admissible (all of it to `SET_TOL`), and no value
 /// rises.
 #[test]

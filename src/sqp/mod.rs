@@ -169,9 +169,10 @@ pub struct SqpSettings {
     pub time_budget: Option<Duration>,
     /// Hessian approximation.
     pub hessian: HessianMode,
-    /// Clarabel iteration cap per QP (the full QP of a warm solve, one started from warm
+    /// Clarabel iteration cap per QP solve (the full QP of a warm solve, one started from warm
     /// multipliers, stops at [`WARM_QP_MAX_ITERATIONS`] if that is lower, and the elastic QP
-    /// is solved instead).
+    /// is solved instead; a warm QP that ends `AlmostSolved` is solved once more, accurately,
+    /// with the same cap).
     pub qp_max_iterations: u32,
     /// Clarabel gap and feasibility tolerances.
     pub qp_tolerance: f64,

@@ -80,6 +80,9 @@ pub(super) struct Qp {
     /// Solve a QP that ends `AlmostSolved` again, accurately (see [`ACCURATE_REGULARIZATION`];
     /// set per SQP run, for the full and elastic QPs of warm runs).
     pub(super) accurate_retry: bool,
+    /// The first solve's solution `(x, z, s, primal residual)` while the accurate one runs
+    /// (sized at build for the QPs that can retry, empty otherwise).
+    kept: (Vec<f64>, Vec<f64>, Vec<f64>, f64),
 }
 
 impl Qp {
@@ -124,6 +127,12 @@ impl QpDeadline {
             u64::try_from(d.saturating_duration_since(self.base).as_nanos()).unwrap_or(u64::MAX)
         });
         self.nanos.store(nanos, Ordering::Relaxed);
+    }
+
+    /// Whether the deadline has passed.
+    fn passed(&self) -> bool {
+        let d = self.nanos.load(Ordering::Relaxed);
+        d != u64::MAX && self.base.elapsed().as_nanos() >= u128::from(d)
     }
 
     /// Nanoseconds from now to the deadline (negative once passed; infinite without one).
@@ -224,6 +233,7 @@ impl Screened {
             deadline: None,
             iteration_cap: None,
             accurate_retry: false,
+            kept: Default::default(),
         };
         Self {
             qp,
@@ -325,6 +335,7 @@ impl ActiveSet {
             deadline: None,
             iteration_cap: None,
             accurate_retry: false,
+            kept: Default::default(),
         };
         // the solution is the initial point of Clarabel's iteration: refined, it meets the
         // tolerances at once (without refinement two more iterations); refined to a relative
@@ -414,8 +425,10 @@ pub(super) fn copy_into_elastic(qp: &Qp, eqp: &mut Qp) {
 
 /// Solve a QP with Clarabel (building the solver on first use); a QP with
 /// [`Qp::accurate_retry`] set whose solve ends `AlmostSolved` is solved again accurately
-/// ([`ACCURATE_REGULARIZATION`]; if that fails, the first solve is repeated). Returns the
-/// outcome and the number of interior-point iterations (of all its solves).
+/// ([`ACCURATE_REGULARIZATION`]; not once its deadline has passed), and the accurate solution
+/// is taken if it is `Solved`, or `AlmostSolved` with a primal residual no larger, else the
+/// first one. Returns the outcome and the number of interior-point iterations (of both solves;
+/// an iteration cap applies to each).
 pub(super) fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
     if let Some(solver) = qp.solver.as_mut() {
         let ok = solver.update_P(&qp.p_nz).is_ok()
@@ -443,25 +456,37 @@ pub(super) fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
     };
     solver.solve();
     let mut it = solver.solution.iterations as usize;
-    if qp.accurate_retry && solver.solution.status == SolverStatus::AlmostSolved {
+    if qp.accurate_retry
+        && solver.solution.status == SolverStatus::AlmostSolved
+        && !qp.deadline.as_ref().is_some_and(QpDeadline::passed)
+    {
         // the first solve met only the reduced tolerances: again, accurately (the settings
-        // changed in place and back, no allocation; see `ACCURATE_REGULARIZATION`)
-        let first = &qp.settings;
+        // changed in place and back, no allocation; see `ACCURATE_REGULARIZATION`), keeping
+        // the first solution in case the accurate one is no better
+        let (kx, kz, ks, kr) = &mut qp.kept;
+        kx.copy_from_slice(&solver.solution.x);
+        kz.copy_from_slice(&solver.solution.z);
+        ks.copy_from_slice(&solver.solution.s);
+        *kr = solver.solution.r_prim;
         let s = solver.settings_mut();
         s.static_regularization_constant = ACCURATE_REGULARIZATION;
         s.iterative_refinement_enable = true;
         solver.solve();
         it += solver.solution.iterations as usize;
         let s = solver.settings_mut();
-        s.static_regularization_constant = first.static_regularization_constant;
-        s.iterative_refinement_enable = first.iterative_refinement_enable;
-        if !matches!(
-            solver.solution.status,
-            SolverStatus::Solved | SolverStatus::AlmostSolved
-        ) {
-            // the accurate solve failed: the first solve's result again (the same solve)
-            solver.solve();
-            it += solver.solution.iterations as usize;
+        s.static_regularization_constant = qp.settings.static_regularization_constant;
+        s.iterative_refinement_enable = qp.settings.iterative_refinement_enable;
+        let better = match solver.solution.status {
+            SolverStatus::Solved => true,
+            SolverStatus::AlmostSolved => solver.solution.r_prim <= *kr,
+            _ => false,
+        };
+        if !better {
+            solver.solution.x.copy_from_slice(kx);
+            solver.solution.z.copy_from_slice(kz);
+            solver.solution.s.copy_from_slice(ks);
+            solver.solution.r_prim = *kr;
+            solver.solution.status = SolverStatus::AlmostSolved;
         }
     }
     let out = match solver.solution.status {
@@ -562,6 +587,7 @@ impl SqpSolver {
             deadline: None,
             iteration_cap: None,
             accurate_retry: false,
+            kept: (vec![0.0; n], vec![0.0; rows], vec![0.0; rows], 0.0),
         }
     }
 }

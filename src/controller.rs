@@ -396,7 +396,13 @@ pub struct StepReport {
 /// offsets of 1e-9 (`tests/disturbed_edges.rs`). The links:
 /// 1. *Between samples*: `x_k`, `x_{k+1}` and `g` of the applied first step lie within
 ///    `SET_TOL` of C (admissible or a continuation), so the triangle of Lemma 1, and with it
-///    the arc the robot drives, lies in the convex set `{p : a_i.p <= b_i + SET_TOL}`.
+///    the arc the robot drives, lies in the convex set `{p : a_i.p <= b_i + SET_TOL}`. On a wall
+///    with the measured heading pointing out of C by `delta`, a first step that drives a
+///    distance `s` has its `g` (on the tangent at `x_0`, at least `s / 2` from it) at least
+///    `(s / 2) sin(delta)` outside: no step longer than `2 SET_TOL / sin(delta)` is admissible
+///    (2 µm at `delta` = 1e-3), so under heading noise a robot on a wall turns on the spot or
+///    creeps at the steps whose measured heading points out
+///    (`tests/disturbed_edges.rs::on_a_wall_with_the_heading_pointing_out_the_first_step_turns_or_creeps`).
 /// 2. *The next state* is the plan's `x_1`, within `SET_TOL` of X∩E; a measured state within
 ///    `SET_TOL` is used as it is, so the loop of the exact model is always accepted (and the
 ///    arc it drives is checked from the true state). The warm SQP alone starts from its

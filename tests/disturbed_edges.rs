@@ -252,17 +252,16 @@ fn a_robot_driving_along_a_wall_under_offsets_arrives() {
     let target = State::new(-2.0, 2.0, PI);
     let x0 = State::new(-2.0, -2.0, 5.893_647_018_379_915);
     let mut far = Vec::new();
-    for level in [1e-7] {
-        for n in [1, 3, 5] {
-            let mut ctrl = corner_controller(target, n);
-            for seed in 0..4 {
-                let o = disturbed_loop(&mut ctrl, x0, level, 0xc0 ^ seed << 8);
-                if o.final_error > 1e-3 {
-                    far.push(format!(
-                        "N = {n}, offsets {level:e}, seed {seed}: {:e} from x* ({} fallbacks)",
-                        o.final_error, o.fallbacks
-                    ));
-                }
+    let level = 1e-7;
+    for n in [1, 3, 5] {
+        let mut ctrl = corner_controller(target, n);
+        for seed in 0..4 {
+            let o = disturbed_loop(&mut ctrl, x0, level, 0xc0 ^ seed << 8);
+            if o.final_error > 1e-3 {
+                far.push(format!(
+                    "N = {n}, offsets {level:e}, seed {seed}: {:e} from x* ({} fallbacks)",
+                    o.final_error, o.fallbacks
+                ));
             }
         }
     }

@@ -80,9 +80,18 @@ pub(super) struct Qp {
     /// Solve a QP that ends `AlmostSolved` again, accurately (see [`ACCURATE_REGULARIZATION`];
     /// set per SQP run, for the full and elastic QPs of warm runs).
     pub(super) accurate_retry: bool,
-    /// The first solve's solution `(x, z, s, primal residual)` while the accurate one runs
-    /// (sized at build for the QPs that can retry, empty otherwise).
-    kept: (Vec<f64>, Vec<f64>, Vec<f64>, f64),
+    /// The first solve's solution while the accurate one runs (sized at build for the QPs that
+    /// can retry, empty otherwise).
+    first: FirstSolution,
+}
+
+/// A copy of a Clarabel solution: primal `x`, dual `z`, slacks `s`, relative primal residual.
+#[derive(Default)]
+struct FirstSolution {
+    x: Vec<f64>,
+    z: Vec<f64>,
+    s: Vec<f64>,
+    r_prim: f64,
 }
 
 impl Qp {
@@ -149,14 +158,13 @@ impl QpDeadline {
     /// its own convergence test: the cap ends the iteration after `cap`, so a solve converged
     /// within `cap` iterations is untouched.
     fn install(&self, solver: &mut DefaultSolver<f64>, cap: Option<&Arc<AtomicU32>>) {
-        let (base, nanos) = (self.base, Arc::clone(&self.nanos));
+        let deadline = self.clone();
         let cap = cap.map(Arc::clone);
         solver.set_termination_callback(move |info| {
-            let d = nanos.load(Ordering::Relaxed);
-            let late = d != u64::MAX && base.elapsed().as_nanos() >= u128::from(d);
-            late || cap
-                .as_ref()
-                .is_some_and(|c| info.iterations > c.load(Ordering::Relaxed))
+            deadline.passed()
+                || cap
+                    .as_ref()
+                    .is_some_and(|c| info.iterations > c.load(Ordering::Relaxed))
         });
     }
 }
@@ -233,7 +241,7 @@ impl Screened {
             deadline: None,
             iteration_cap: None,
             accurate_retry: false,
-            kept: Default::default(),
+            first: FirstSolution::default(),
         };
         Self {
             qp,
@@ -335,7 +343,7 @@ impl ActiveSet {
             deadline: None,
             iteration_cap: None,
             accurate_retry: false,
-            kept: Default::default(),
+            first: FirstSolution::default(),
         };
         // the solution is the initial point of Clarabel's iteration: refined, it meets the
         // tolerances at once (without refinement two more iterations); refined to a relative
@@ -463,11 +471,11 @@ pub(super) fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
         // the first solve met only the reduced tolerances: again, accurately (the settings
         // changed in place and back, no allocation; see `ACCURATE_REGULARIZATION`), keeping
         // the first solution in case the accurate one is no better
-        let (kx, kz, ks, kr) = &mut qp.kept;
-        kx.copy_from_slice(&solver.solution.x);
-        kz.copy_from_slice(&solver.solution.z);
-        ks.copy_from_slice(&solver.solution.s);
-        *kr = solver.solution.r_prim;
+        let first = &mut qp.first;
+        first.x.copy_from_slice(&solver.solution.x);
+        first.z.copy_from_slice(&solver.solution.z);
+        first.s.copy_from_slice(&solver.solution.s);
+        first.r_prim = solver.solution.r_prim;
         let s = solver.settings_mut();
         s.static_regularization_constant = ACCURATE_REGULARIZATION;
         s.iterative_refinement_enable = true;
@@ -478,14 +486,14 @@ pub(super) fn solve_qp(qp: &mut Qp) -> (QpOutcome, usize) {
         s.iterative_refinement_enable = qp.settings.iterative_refinement_enable;
         let better = match solver.solution.status {
             SolverStatus::Solved => true,
-            SolverStatus::AlmostSolved => solver.solution.r_prim <= *kr,
+            SolverStatus::AlmostSolved => solver.solution.r_prim <= first.r_prim,
             _ => false,
         };
         if !better {
-            solver.solution.x.copy_from_slice(kx);
-            solver.solution.z.copy_from_slice(kz);
-            solver.solution.s.copy_from_slice(ks);
-            solver.solution.r_prim = *kr;
+            solver.solution.x.copy_from_slice(&first.x);
+            solver.solution.z.copy_from_slice(&first.z);
+            solver.solution.s.copy_from_slice(&first.s);
+            solver.solution.r_prim = first.r_prim;
             solver.solution.status = SolverStatus::AlmostSolved;
         }
     }
@@ -587,7 +595,12 @@ impl SqpSolver {
             deadline: None,
             iteration_cap: None,
             accurate_retry: false,
-            kept: (vec![0.0; n], vec![0.0; rows], vec![0.0; rows], 0.0),
+            first: FirstSolution {
+                x: vec![0.0; n],
+                z: vec![0.0; rows],
+                s: vec![0.0; rows],
+                r_prim: 0.0,
+            },
         }
     }
 }

@@ -3,8 +3,8 @@
 
 use crate::error::{check_all_finite, Error, Result};
 use crate::maneuver::{
-    guess_24_unchecked, maneuvers, maneuvers_into, near_target_maneuvers, Maneuver, MAX_MANEUVERS,
-    MAX_NEAR_TARGET,
+    guess_24_unchecked, maneuvers, maneuvers_into, near_target_maneuvers, turn_in_place, Maneuver,
+    MAX_MANEUVERS, MAX_NEAR_TARGET,
 };
 use crate::model::{Input, State};
 use crate::ocp::{Ocp, OcpSpec, SequenceEval};
@@ -362,7 +362,8 @@ pub struct StepReport {
 ///   of the target also guesses (24) that end with a *near-target maneuver* (turn, drive to a
 ///   point on the target's heading line about `sqrt(offset)` away, turn, drive to x*), which
 ///   cost about the offset where a Lemma 2 maneuver still turns on the spot by up to `pi/2`
-///   twice: a robot parked beside x* gets a small correction, not a re-parking. The SQP is
+///   twice: a robot parked beside x* gets a small correction, not a re-parking (and with its
+///   position within `accept_tolerance` of x* the turn on the spot to x3*, link 7). The SQP is
 ///   warm-started from the shift (re-anchored at the measured state when that is not the
 ///   predicted one); its result is applied only if it is admissible (an admissible
 ///   continuation suffices unless the step is nominal and the candidate admissible) and not
@@ -432,6 +433,28 @@ pub struct StepReport {
 /// 6. *Nominal steps* (measured within `nominal_tolerance` = 1e-8 of the predicted state) try
 ///    the shift first; `nominal_tolerance <= accept_tolerance` is enforced, since a shift rolled
 ///    out from a state `d` away misses x* by about `d`.
+/// 7. *The terminal equality under measured offsets*: a robot parked at x* and measured `d`
+///    off it has a shift (all inputs zero) that misses x* by `d`. Its heading and longitudinal
+///    parts are put back by the terminal correction, but at rest the four terminal steps cannot
+///    move `x_{N+4}` sideways (`J` has rank 2, and the full-rank Gauss–Newton step asks for
+///    inputs 1e5 times the miss, which leave C at a vertex), so the truncated correction
+///    (`Ocp::correct_terminal_truncated`) leaves the lateral part as it is and the turn on the
+///    spot (`maneuver::turn_in_place`) is a candidate whenever the position is within
+///    `accept_tolerance` of x*: the robot stays parked while the *position* offsets stay below
+///    `accept_tolerance`
+///    (`tests/disturbed_edges.rs::a_robot_parked_on_a_vertex_under_heading_offsets_stays_parked`;
+///    before, it turned by up to 0.9 rad). A lateral offset above `accept_tolerance` must be
+///    driven out. Inside C, or on a wall, a near-target maneuver does that at a cost of about
+///    the offset. Not at a vertex of interior angle `alpha < pi/2` whose target heading is the
+///    outward normal of an edge: there both drive directions `±x3*` point out of C's cone by at
+///    least `pi/2 - alpha`, so every plan first turns by about that much (and back): the value
+///    jumps from about the offset to O(1) (the optimum at a lateral offset of 5e-6: 5.3 at
+///    such a vertex, `alpha` = 43°, the edges study's `polygon_vertex:p0:t1`, against 4.7e-5 on
+///    a wall,
+///    `tests/disturbed_edges.rs::a_lateral_offset_at_an_acute_vertex_costs_a_turn`), and
+///    under offsets above `accept_tolerance` a robot parked there keeps re-parking. This is
+///    the target's geometry, not a tolerance: such a target needs position noise below
+///    `accept_tolerance` (at most [`MAX_ACCEPT_TOLERANCE`]) to rest at.
 ///
 /// [`ControllerSettings::validate`] rejects settings that would open the chain:
 /// `accept_tolerance` outside `[sqp.feasibility_tolerance,` [`MAX_ACCEPT_TOLERANCE`]`]`,
@@ -657,8 +680,10 @@ impl Controller {
     /// Initial guesses of the multistart from `x` (in the OCP frame): every Lemma 2 variant of
     /// the guess (24) (feasible by construction), the path-following guesses (feasible: they
     /// end with a Lemma 2 maneuver and are kept only if admissible), the spread guesses and the
-    /// seeded random perturbations (starting points only, not necessarily feasible). Only
-    /// admissible sequences can win the multistart.
+    /// seeded random perturbations (starting points only, not necessarily feasible); near x*
+    /// also a turn on the spot over all steps (position within `accept_tolerance` of x*) and the
+    /// guesses (24) ending with a near-target maneuver (within `maneuver::NEAR_TARGET`), which
+    /// may leave the sets. Only admissible sequences can win the multistart.
     pub fn initial_guesses(&self, x: &State) -> Result<Vec<Vec<Input>>> {
         let ocp = &self.ocp;
         let n = ocp.horizon();
@@ -674,6 +699,23 @@ impl Controller {
             if let Some(g) = self.spread_guess(m) {
                 guesses.push(g);
             }
+        }
+        // near x* also the turn on the spot and the near-target maneuvers (the latter as guesses
+        // (24)): there the Lemma 2 maneuvers turn by up to pi/2 and back, whatever the offset
+        let target = ocp.target();
+        let dt = ocp.model().dt();
+        if (x[0] - target[0]).abs().max((x[1] - target[1]).abs()) <= self.settings.accept_tolerance
+        {
+            let mut g = vec![Input::zeros(); n + 4];
+            turn_in_place(x, target, dt, &mut g);
+            guesses.push(g);
+        }
+        let mut near = [[Input::zeros(); 4]; MAX_NEAR_TARGET];
+        let count = near_target_maneuvers(x, target, dt, &mut near);
+        for t in &near[..count] {
+            let mut g = vec![Input::zeros(); n];
+            g.extend_from_slice(t);
+            guesses.push(g);
         }
         // split variants often share their path: drop repeated guesses
         let mut unique: Vec<Vec<Input>> = Vec::with_capacity(guesses.len());
@@ -1103,10 +1145,13 @@ impl Controller {
     /// `cand_u`/`cand_x`: the previous plan shifted with the split of Theorem 6 and rolled out
     /// from `xs`, if it is an admissible continuation (checked at every step: a measured state
     /// that differs from the predicted one, or a plan that ends slightly off x*, can make it
-    /// fail; if only its end misses x*, its terminal inputs are corrected first); otherwise,
-    /// and at steps that are not nominal, the cheapest of it and the admissible Lemma 2 guesses
-    /// (24) from `xs` (and, near x*, the guesses (24) ending with a near-target maneuver,
-    /// `maneuver::near_target_maneuvers`). Lemma 2 guarantees a guess for every `xs` in X∩E.
+    /// fail; if only its end misses x*, its terminal inputs are corrected first, by
+    /// `Ocp::correct_terminal` and, if that fails or leaves the sets, by
+    /// `Ocp::correct_terminal_truncated`); otherwise, and at steps that are not nominal, the
+    /// cheapest of it and the admissible Lemma 2 guesses (24) from `xs` (and, near x*, the
+    /// guesses (24) ending with a near-target maneuver, `maneuver::near_target_maneuvers`, and
+    /// with the position within `accept_tolerance` of x* the turn on the spot,
+    /// `maneuver::turn_in_place`). Lemma 2 guarantees a guess for every `xs` in X∩E.
     /// At a nominal step the shift (corrected or not, a continuation or not) is also the SQP's
     /// warm start, in `base_u`/`base_x`: it is closer to the solution than a guess (24).
     fn certified_candidate(&mut self, xs: &State, nominal: bool) -> Result<SequenceEval> {
@@ -1119,18 +1164,34 @@ impl Controller {
         {
             // only the terminal equality fails: a measured state off the predicted one carries
             // the maneuver off x*; put it back (Gauss-Newton on the four terminal inputs)
-            self.guess_u.copy_from_slice(&self.cand_u);
-            if self.ocp.correct_terminal(
-                xs,
-                &mut self.guess_u,
-                &mut self.trial_x,
-                TERMINAL_CORRECTIONS,
-            ) {
+            // (first the full-rank correction; where J is near rank 2 it may succeed with a huge,
+            // inadmissible step, so then the truncated one)
+            for truncated in [false, true] {
+                self.guess_u.copy_from_slice(&self.cand_u);
+                let repaired = if truncated {
+                    self.ocp.correct_terminal_truncated(
+                        xs,
+                        &mut self.guess_u,
+                        &mut self.trial_x,
+                        TERMINAL_CORRECTIONS,
+                    )
+                } else {
+                    self.ocp.correct_terminal(
+                        xs,
+                        &mut self.guess_u,
+                        &mut self.trial_x,
+                        TERMINAL_CORRECTIONS,
+                    )
+                };
+                if !repaired {
+                    continue;
+                }
                 let e = self.ocp.rollout_eval(xs, &self.guess_u, &mut self.trial_x);
                 if admissible_continuation(&e, tol) {
                     self.cand_u.copy_from_slice(&self.guess_u);
                     self.cand_x.copy_from_slice(&self.trial_x);
                     shifted = e;
+                    break;
                 }
             }
         }
@@ -1157,6 +1218,19 @@ impl Controller {
             self.try_guess_24(xs, &mv.inputs, &mut best);
         }
         self.maneuver_buf = ms;
+        // parked beside x* by less than the terminal tolerance: the turn on the spot
+        let p_off = (xs[0] - self.ocp.target()[0])
+            .abs()
+            .max((xs[1] - self.ocp.target()[1]).abs());
+        if p_off <= tol {
+            turn_in_place(
+                xs,
+                self.ocp.target(),
+                self.ocp.model().dt(),
+                &mut self.guess_u,
+            );
+            self.try_sequence(xs, &mut best);
+        }
         // near the target also the near-target maneuvers (cheaper than Lemma 2's there)
         let mut near = [[Input::zeros(); 4]; MAX_NEAR_TARGET];
         let count = near_target_maneuvers(xs, self.ocp.target(), self.ocp.model().dt(), &mut near);
@@ -1184,6 +1258,12 @@ impl Controller {
             .iter_mut()
             .for_each(|u| *u = Input::zeros());
         self.guess_u[n..].copy_from_slice(terminal);
+        self.try_sequence(xs, best);
+    }
+
+    /// The sequence in `guess_u` from `xs` becomes the candidate (`cand_u`/`cand_x`, `best`) if
+    /// it is admissible and cheaper than `best`.
+    fn try_sequence(&mut self, xs: &State, best: &mut Option<SequenceEval>) {
         let e = self.ocp.rollout_eval(xs, &self.guess_u, &mut self.trial_x);
         if admissible(&e, self.settings.accept_tolerance) && best.is_none_or(|b| e.cost < b.cost) {
             *best = Some(e);

@@ -329,6 +329,21 @@ pub(crate) fn near_target_maneuvers(
     count
 }
 
+/// A turn on the spot from `x_tilde` to the target heading `x3*` in equal parts over all of
+/// `out` (`omega = (x3* - x̃3) / (len dt)`, `v = 0`): the sequence ends at `(p̃, x3*)`, off x* by
+/// the position offset only. For a robot parked at x* and measured beside it by less than the
+/// acceptance tolerance of the terminal equality (15c) this is the cheap candidate: at rest the
+/// terminal steps cannot move sideways, and where the target heading points out of C (a vertex, a
+/// wall) any drive leaves C, so the Lemma 2 maneuvers and [`near_target_maneuvers`] there turn by
+/// up to pi/2 and back (or leave C). It turns from the first step on (a guess (24) would wait N
+/// steps, and a robot whose SQP fails at such states would stand still). Not checked against the
+/// sets (the caller rolls it out and tests it, the terminal equality included). Not a part of
+/// Lemma 2; an extra candidate only.
+pub(crate) fn turn_in_place(x_tilde: &State, target: &State, dt: f64, out: &mut [Input]) {
+    let omega = (target[2] - x_tilde[2]) / (out.len() as f64 * dt);
+    out.iter_mut().for_each(|u| *u = Input::new(0.0, omega));
+}
+
 /// The set checks of (15) for one candidate.
 struct Checker<'a> {
     model: &'a Discretization,
@@ -494,6 +509,34 @@ mod tests {
                 effort < 20.0 * d && effort > 0.5 * d,
                 "d = {d}: effort {effort}"
             );
+        }
+    }
+
+    /// The turn on the spot ends at the start's position with the target heading (the model's
+    /// rollout against the closed form), at the effort `(x3* - x̃3)^2 / (len dt)`.
+    #[test]
+    fn turn_in_place_ends_beside_the_target_with_its_heading() {
+        let dt = 0.5;
+        let model = Discretization::new(dt).unwrap();
+        let target = State::new(0.3, -0.7, 0.4);
+        for (dx, dy, dh, len) in [
+            (1e-8, -3e-8, 2e-7, 5),
+            (0.0, 0.0, -0.3, 7),
+            (4e-9, 0.0, 6.0, 24),
+        ] {
+            let x = State::new(target[0] + dx, target[1] + dy, target[2] + dh);
+            let mut m = vec![Input::new(1.0, 1.0); len];
+            turn_in_place(&x, &target, dt, &mut m);
+            let mut y = x;
+            for u in &m {
+                assert_eq!(u[0], 0.0);
+                y = model.f(&y, u);
+            }
+            let end = State::new(x[0], x[1], target[2]);
+            assert!((y - end).amax() <= 1e-14 * (1.0 + dh.abs()), "model {y:?}");
+            let turn = target[2] - x[2];
+            let effort = m.iter().map(|u| u.norm_squared()).sum::<f64>() * dt;
+            assert!((effort - turn * turn / (len as f64 * dt)).abs() <= 1e-14 * turn * turn);
         }
     }
 

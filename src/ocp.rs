@@ -9,7 +9,7 @@ use crate::sets::{
     aux_point_defined, aux_point_unchecked, HeadingSet, InputSet, TurnRateSet, Workspace,
     TARGET_TOL,
 };
-use nalgebra::{Matrix2, Matrix3, Vector2};
+use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2, Vector3};
 
 /// Largest horizon accepted (the QP grows linearly with it; beyond this it is a typo).
 pub const MAX_HORIZON: usize = 10_000;
@@ -22,6 +22,12 @@ pub const MAX_TARGET_HEADING: f64 = 1e6;
 /// Largest admissible bound on one stage cost (see [`Ocp::new`]): weights, `beta` and `dt` whose
 /// costs could exceed it would make the cost of (18) overflow (every sequence "infeasible").
 pub const MAX_STAGE_COST: f64 = 1e100;
+
+/// Relative eigenvalue cutoff of [`Ocp::correct_terminal_truncated`]: an eigen-direction of
+/// `J J^T` is inverted only if its eigenvalue is at least this times the largest, so the
+/// correction asks for at most `1e4 |r| / sigma_max(J)` (singular values of `J` down to 1e-4 of
+/// the largest); a direction below it (the lateral one at rest) is left alone.
+pub const TERMINAL_RANK_CUTOFF: f64 = 1e-8;
 
 /// Everything that defines OCP (18).
 ///
@@ -482,15 +488,7 @@ impl Ocp {
             if it == iterations || !r.iter().all(|v| v.is_finite()) {
                 return false;
             }
-            // J = [Phi_{M,N+1} B_N, ..., Phi_{M,M} B_{M-1}], from the last step backwards
-            let mut jac = nalgebra::SMatrix::<f64, 3, 8>::zeros();
-            let mut phi = Matrix3::identity();
-            for k in (n..m).rev() {
-                let (_, a, b) = self.model.f_jacobians(&states[k], &inputs[k]);
-                let block = phi * b;
-                jac.fixed_view_mut::<3, 2>(0, 2 * (k - n)).copy_from(&block);
-                phi *= a;
-            }
+            let jac = self.terminal_jacobian(inputs, states);
             let jjt = jac * jac.transpose();
             let Some(inv) = jjt.try_inverse() else {
                 return false;
@@ -504,6 +502,89 @@ impl Ocp {
             }
         }
         false
+    }
+
+    /// `J = [Phi_{M,N+1} B_N, ..., Phi_{M,M} B_{M-1}]`, the 3x8 Jacobian of `x_{N+4}` with
+    /// respect to `u_N .. u_{N+3}` along the rollout `states` of `inputs` (M = N + 4; the step
+    /// Jacobians of (6), from the last step backwards).
+    fn terminal_jacobian(&self, inputs: &[Input], states: &[State]) -> SMatrix<f64, 3, 8> {
+        let n = self.spec.horizon;
+        let mut jac = SMatrix::<f64, 3, 8>::zeros();
+        let mut phi = Matrix3::identity();
+        for k in (n..inputs.len()).rev() {
+            let (_, a, b) = self.model.f_jacobians(&states[k], &inputs[k]);
+            let block = phi * b;
+            jac.fixed_view_mut::<3, 2>(0, 2 * (k - n)).copy_from(&block);
+            phi *= a;
+        }
+        jac
+    }
+
+    /// The terminal correction for a Jacobian of deficient rank, where [`Ocp::correct_terminal`]
+    /// fails: the same Gauss–Newton steps with the pseudo-inverse of `J J^T` truncated to its
+    /// eigen-directions of eigenvalue at least [`TERMINAL_RANK_CUTOFF`] times the largest.
+    ///
+    /// At rest, or turning on the spot, the four terminal steps cannot move x_{N+4} sideways to
+    /// first order (`d/d omega` of the position of (6) vanishes at `v = 0`), so `J` has rank 2 and
+    /// the lateral part of the residual is not reachable by a small correction; this removes the
+    /// longitudinal and heading parts and leaves the lateral one as it is (the caller's
+    /// admissibility test decides whether it is within the acceptance tolerance). Runs until the
+    /// residual in the inverted directions is at most `1e-13 max(1, |x*|∞)` or `iterations`
+    /// steps; `states` receives the rollout of the corrected `inputs`. Returns `false` on a
+    /// non-finite step (the inputs are then unusable). Without allocation.
+    pub(crate) fn correct_terminal_truncated(
+        &self,
+        x0: &State,
+        inputs: &mut [Input],
+        states: &mut [State],
+        iterations: usize,
+    ) -> bool {
+        let m = inputs.len();
+        let n = self.spec.horizon;
+        let target = self.spec.target;
+        let tol = 1e-13 * target.amax().max(1.0);
+        for it in 0..=iterations {
+            states[0] = *x0;
+            for k in 0..m {
+                states[k + 1] = self.model.f(&states[k], &inputs[k]);
+            }
+            let r = target - states[m];
+            if !r.iter().all(|v| v.is_finite()) {
+                return false;
+            }
+            if it == iterations || r.amax() <= tol {
+                return true;
+            }
+            let jac = self.terminal_jacobian(inputs, states);
+            let eig = (jac * jac.transpose()).symmetric_eigen();
+            let cutoff = TERMINAL_RANK_CUTOFF * eig.eigenvalues.max();
+            if cutoff.is_nan() || cutoff <= 0.0 {
+                return false;
+            }
+            // (J J^T)^+ r on the kept directions; the residual there decides convergence
+            let mut w = Vector3::zeros();
+            let mut kept_residual: f64 = 0.0;
+            for i in 0..3 {
+                let lambda = eig.eigenvalues[i];
+                if lambda >= cutoff {
+                    let v = eig.eigenvectors.column(i);
+                    let c = v.dot(&r);
+                    kept_residual = kept_residual.max(c.abs());
+                    w += v * (c / lambda);
+                }
+            }
+            if kept_residual <= tol {
+                return true;
+            }
+            let du = jac.transpose() * w;
+            if !du.iter().all(|v| v.is_finite()) {
+                return false;
+            }
+            for k in n..m {
+                inputs[k] += Input::new(du[2 * (k - n)], du[2 * (k - n) + 1]);
+            }
+        }
+        true
     }
 
     /// Like [`Ocp::evaluate_into`], allocating the states.
@@ -522,6 +603,49 @@ impl Ocp {
 mod tests {
     use super::*;
     use crate::maneuver::{guess_24_unchecked, maneuvers};
+
+    /// At rest the four terminal steps cannot move x_{N+4} sideways: from a parked plan measured
+    /// off x* by (longitudinal a, lateral b, heading c), the truncated correction removes a and c
+    /// and leaves b as it is (checked on an independent rollout in the target's frame), with a
+    /// correction of the order of the residual; the full-rank one inverts a near-singular
+    /// `J J^T` there and asks for inputs 1e5 times larger (0.1-0.3, which leave C at a vertex).
+    #[test]
+    fn truncated_terminal_correction_leaves_the_lateral_miss() {
+        let ocp = Ocp::new(OcpSpec::paper(3)).unwrap();
+        let t = *ocp.target();
+        let (c, s) = (t[2].cos(), t[2].sin());
+        for (a, b, h) in [
+            (3e-8, 2e-8, 1.5e-7),
+            (-1e-6, 4e-8, -2e-7),
+            (0.0, -5e-8, 1e-6),
+        ] {
+            let x0 = t + State::new(a * c - b * s, a * s + b * c, h);
+            let mut u = vec![Input::zeros(); ocp.steps()];
+            let mut xs = vec![State::zeros(); u.len() + 1];
+            assert!(ocp.correct_terminal_truncated(&x0, &mut u, &mut xs, 3));
+            let end = ocp.model().rollout(&x0, &u)[u.len()];
+            let d = end - t;
+            let (along, side) = (d[0] * c + d[1] * s, -d[0] * s + d[1] * c);
+            assert!(along.abs() <= 1e-13 && d[2].abs() <= 1e-13, "{d:?}");
+            // (up to second order: the turn by c moved along a changes the side by about a c)
+            assert!((side - b).abs() <= 1e-13, "side {side} vs {b}");
+            let du = u.iter().map(|v| v.amax()).fold(0.0, f64::max);
+            assert!(
+                du <= 10.0 * (a.abs() + h.abs()) / ocp.model().dt(),
+                "du {du}"
+            );
+            // the first three steps (the shift's part before the maneuver) are untouched
+            assert!(u[..3].iter().all(|v| *v == Input::zeros()));
+            // the full-rank correction reaches x* (or fails) only by inputs 1e5 times larger
+            let mut uf = vec![Input::zeros(); ocp.steps()];
+            ocp.correct_terminal(&x0, &mut uf, &mut xs, 3);
+            let duf = uf.iter().map(|v| v.amax()).fold(0.0, f64::max);
+            assert!(
+                duf > 1e4 * du,
+                "full-rank correction {duf:e}, truncated {du:e}"
+            );
+        }
+    }
 
     /// The terminal correction of the real-time mode puts the rollout's last state on x* (checked
     /// by an independent rollout), from terminal inputs disturbed by up to 1e-2.

@@ -32,6 +32,7 @@ fn warm_steps_do_not_allocate() {
     warm_nominal_step_does_not_allocate();
     warm_noisy_step_does_not_allocate();
     warm_step_along_a_wall_does_not_allocate();
+    warm_parked_step_at_a_corner_does_not_allocate();
 }
 
 fn warm_nominal_step_does_not_allocate() {
@@ -131,4 +132,38 @@ fn warm_step_along_a_wall_does_not_allocate() {
         counted.iter().all(|&a| a == 0),
         "allocations per warm step along the wall {counted:?}"
     );
+}
+
+/// Warm steps of a robot parked at a corner target and measured off it in heading by 1.5e-7
+/// (above `accept_tolerance`; `tests/disturbed_edges.rs`,
+/// `a_robot_parked_on_a_vertex_under_heading_offsets_stays_parked`): the shift misses x* in
+/// heading, the terminal corrections (full-rank, then truncated) and the turn on the spot are
+/// tried, all in reused buffers.
+fn warm_parked_step_at_a_corner_does_not_allocate() {
+    let target = State::new(2.0, 2.0, 0.0);
+    let spec = OcpSpec {
+        target,
+        ..OcpSpec::paper(3)
+    };
+    let mut c = Controller::new(spec, ControllerSettings::default()).unwrap();
+    let mut x = target;
+    let mut counted = Vec::new();
+    let mut small = 0;
+    for k in 0..25 {
+        let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
+        let m = x + State::new(0.0, 0.0, sign * 1.5e-7);
+        let before = ALLOCS.load(Ordering::SeqCst);
+        let rep = c.step_report(&m).unwrap();
+        if k >= 3 {
+            counted.push(ALLOCS.load(Ordering::SeqCst) - before);
+            small += usize::from(!rep.nominal && rep.candidate_cost < 1e-10);
+        }
+        x = c.ocp().model().f(&x, &rep.input);
+    }
+    assert!(
+        counted.iter().all(|&a| a == 0),
+        "allocations per parked warm step {counted:?}"
+    );
+    // the steps did take the small candidate (not a Lemma 2 re-parking)
+    assert!(small >= 20, "{small} of 22 steps with a small candidate");
 }

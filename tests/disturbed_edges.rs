@@ -521,3 +521,77 @@ fn a_robot_parked_on_a_vertex_stays_parked_cheaply() {
         "a warm step took {qp_max} interior-point iterations"
     );
 }
+
+/// A robot parked at the vertex target and measured off it by a heading error just above
+/// `accept_tolerance` (1.2e-7 … 2e-7 rad) and a position error below it (at most 5e-8 m): the
+/// parked plan's shift misses x* in heading only, and the four terminal steps, at rest, cannot
+/// move x_{N+4} sideways (`J` of rank 2). The terminal repair must turn the heading back and
+/// leave the lateral miss (below the tolerance), so the robot stays parked. The build before the
+/// truncated correction repaired by inputs of 0.1-0.3 that left C, took a Lemma 2 guess (24)
+/// instead (cost 41: a turn of pi/2 and back) and turned the robot by up to 0.9 rad.
+#[test]
+fn a_robot_parked_on_a_vertex_under_heading_offsets_stays_parked() {
+    let mut worst: f64 = 0.0;
+    let mut worst_value: f64 = 0.0;
+    for n in [1, 3, 5] {
+        let mut ctrl = vertex_controller(n);
+        let target = *ctrl.ocp().target();
+        let accept = ctrl.settings().accept_tolerance;
+        for seed in 0..4u64 {
+            ctrl.reset();
+            let mut rng = Uniform(0x9a3c ^ seed << 12 ^ n as u64);
+            let mut x = target;
+            for _ in 0..60 {
+                let sign = if rng.next() < 0.5 { -1.0 } else { 1.0 };
+                let heading = sign * accept * (1.2 + 0.8 * rng.next());
+                let size = 0.5 * accept * rng.next();
+                let mut off = rng.offset(size);
+                off[2] = heading;
+                let rep = ctrl.step_report(&(x + off)).unwrap();
+                worst_value = worst_value.max(rep.value);
+                x = ctrl.ocp().model().f(&x, &rep.input);
+                let mut d = x - target;
+                d[2] = (d[2] + PI).rem_euclid(2.0 * PI) - PI;
+                worst = worst.max(d.amax());
+            }
+        }
+    }
+    assert!(
+        worst <= 1e-5 && worst_value <= 1e-8,
+        "the parked robot moved {worst:e} from x* (largest value {worst_value:e})"
+    );
+}
+
+/// Link 7 of the tolerance chain, the target's geometry: at the vertex target of
+/// `vertex_controller` (interior angle 43°, target heading the outward normal of the next edge)
+/// a lateral offset of 5e-6 along the next edge (above `accept_tolerance`) costs a turn of at
+/// least `pi/2 - alpha`, an O(1) value, while the same offset along the wall at a target on a
+/// wall (heading into it) costs about the offset (a near-target maneuver). Both by the cold
+/// multistart, and checked as admissible plans.
+#[test]
+fn a_lateral_offset_at_an_acute_vertex_costs_a_turn() {
+    let d = 5e-6;
+    let mut values = Vec::new();
+    for mut ctrl in [
+        vertex_controller(3),
+        corner_controller(State::new(0.5, 2.0, 0.5 * PI), 3),
+    ] {
+        let t = *ctrl.ocp().target();
+        let side = State::new(-t[2].sin(), t[2].cos(), 0.0);
+        let ws = ctrl.ocp().workspace().clone();
+        let x = [t + side * d, t - side * d]
+            .into_iter()
+            .find(|x| ws.max_constraint(&x.xy()) <= SET_TOL)
+            .expect("one side lies in C");
+        let sol = ctrl.solve(&x).unwrap();
+        let (e, _) = ctrl.ocp().evaluate(&x, &sol.inputs).unwrap();
+        assert!(e.max_violation <= ctrl.settings().accept_tolerance);
+        values.push(sol.cost);
+    }
+    assert!(
+        values[0] > 1e-2 && values[1] < 1e-3,
+        "vertex {:e}, wall {:e}",
+        values[0],
+        values[1]
+    );
+}

@@ -628,3 +628,33 @@ def test_edges_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert C.main([*argv, "--faults"]) == 2
     assert C.main([*argv, "--families", "nope"]) == 2
     assert C.main([*argv, "--polygons", "-1"]) == 2
+
+
+@pytest.mark.parametrize(
+    ("name", "horizon", "index"),
+    [
+        ("polygon_vertex:p6:t1", 5, 2),
+        ("polygon_vertex:p0:t1", 3, 0),
+        ("polygon_vertex:p0:t1", 3, 2),
+    ],
+)
+def test_vertex_targets_under_offsets_of_the_acceptance_tolerance_arrive(
+    name: str, horizon: int, index: int
+) -> None:
+    # edges-study loops (random offsets of 1e-7 = accept_tolerance) that ended 0.65 / 0.94 /
+    # 1.89 from x* on the build before the truncated terminal correction and the turn on the
+    # spot: the robot reached the vertex and turned away on shifts that missed x* in heading
+    t = C.edge_targets(names=[name])[0]
+    case = {k.name: k for k in C.EDGE_CASES}["disturbed_1e-07"]
+    item = next(x for x in C.edge_items([t], [horizon], 5, 0, 80) if index in x.indices)
+    j = list(item.indices).index(index)
+    ctrl = C._edge_controller(t.setup, horizon, case.theorem_beta)
+    seq = np.random.SeedSequence(
+        [item.seed, C._stable_id(t.name), horizon, C._stable_id(case.name), index]
+    )
+    rec = C.edge_loop(
+        ctrl, t, item.starts[j], item.steps, case, np.random.default_rng(seq), index,
+        item.start_kinds[j],
+    )  # fmt: skip
+    assert rec["completed"] and not rec["stuck"], rec["errors"]
+    assert rec["neighbourhood"] <= 1e-2, rec["neighbourhood"]

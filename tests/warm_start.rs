@@ -175,11 +175,15 @@ fn nearly_consistent_linearization_is_not_declared_infeasible() {
     // real-time mode at N = 5 from 5e-8 beside x*: the linearized equality rows are
     // inconsistent by about 2e-10, below the SQP's feasibility tolerance (1e-9), and the
     // interior-point QPs solve them; the active-set QP's certificate bounds the residual by
-    // less than that and must not end the step as infeasible (it did at 31 of 39 steps)
+    // less than that and must not end the step as infeasible (it did at 31 of 39 steps).
+    // accept_tolerance 1e-8: with the default 1e-7 a robot 5e-8 beside x* is already within
+    // the terminal tolerance, its cheapest admissible plan is the turn on the spot (here: rest),
+    // and it never drives the small correction whose linearizations this test is about
     use tmpc::{SqpStatus, StepPath};
     let run = |active_set_qp: bool| {
         let settings = ControllerSettings {
             real_time: true,
+            accept_tolerance: 1e-8,
             sqp: SqpSettings {
                 active_set_qp,
                 ..SqpSettings::default()

@@ -434,23 +434,30 @@ pub struct StepReport {
 ///    the shift first; `nominal_tolerance <= accept_tolerance` is enforced, since a shift rolled
 ///    out from a state `d` away misses x* by about `d`.
 /// 7. *The terminal equality under measured offsets*: a robot parked at x* and measured `d`
-///    off it has a shift (all inputs zero) that misses x* by `d`. Its heading and longitudinal
-///    parts are put back by the terminal correction, but at rest the four terminal steps cannot
-///    move `x_{N+4}` sideways (`J` has rank 2, and the full-rank Gauss–Newton step asks for
-///    inputs 1e5 times the miss, which leave C at a vertex), so the truncated correction
-///    (`Ocp::correct_terminal_truncated`) leaves the lateral part as it is and the turn on the
-///    spot (`maneuver::turn_in_place`) is a candidate whenever the position is within
-///    `accept_tolerance` of x*: the robot stays parked while the *position* offsets stay below
-///    `accept_tolerance`
-///    (`tests/disturbed_edges.rs::a_robot_parked_on_a_vertex_under_heading_offsets_stays_parked`;
-///    before, it turned by up to 0.9 rad). A lateral offset above `accept_tolerance` must be
-///    driven out. Inside C, or on a wall, a near-target maneuver does that at a cost of about
-///    the offset. Not at a vertex of interior angle `alpha < pi/2` whose target heading is the
-///    outward normal of an edge: there both drive directions `±x3*` point out of C's cone by at
-///    least `pi/2 - alpha`, so every plan first turns by about that much (and back): the value
-///    jumps from about the offset to O(1) (the optimum at a lateral offset of 5e-6: 5.3 at
-///    such a vertex, `alpha` = 43°, the edges study's `polygon_vertex:p0:t1`, against 4.7e-5 on
-///    a wall,
+///    off it has a shift (all inputs zero) that misses x* by `d`. The terminal correction puts
+///    the heading and longitudinal parts back, but at rest the four terminal steps cannot move
+///    `x_{N+4}` sideways (`J` has rank 2, and the full-rank Gauss–Newton step asks for inputs
+///    1e5 times the miss, which leave C at a vertex): the truncated correction
+///    (`Ocp::correct_terminal_truncated`) leaves the lateral part to the acceptance test, and
+///    the turn on the spot (`maneuver::turn_in_place`) is a candidate whenever the position is
+///    within `accept_tolerance` of x*. The robot stays parked while the *position* offsets stay
+///    below `accept_tolerance`
+///    (`tests/disturbed_edges.rs::a_robot_parked_on_a_vertex_under_heading_offsets_stays_parked`,
+///    carried by the turn on the spot; before, it turned by up to 0.9 rad; of the three
+///    edges-study loops of a robot turning at a vertex that
+///    `tests/test_campaign.py::test_vertex_targets_under_offsets_of_the_acceptance_tolerance_arrive`
+///    replays, one, `p0:t1` N = 3 start 0, needs the truncated correction: 0.84 from x* without).
+///    So a robot started with its position within `accept_tolerance` of x* is already parked:
+///    it turns to x3* on the spot and rests up to `accept_tolerance` beside x*, as every
+///    admissible plan ends only within it of x* (before, its cold solve drove a small
+///    correction: in that test of cost 2.5e-3, taking the robot up to 7.9e-4 from x*). A
+///    lateral offset above `accept_tolerance` must be driven out. Inside C, or on a wall, a
+///    near-target maneuver does that at a cost of about the offset. Not at a vertex of interior
+///    angle `alpha < pi/2` whose target heading is the outward normal of an edge: there both
+///    drive directions `±x3*` point out of C's cone by at least `pi/2 - alpha`, so every plan
+///    first turns by about that much (and back): the value jumps from about the offset to O(1)
+///    (the optimum at a lateral offset of 5e-6: 5.3 at such a vertex, `alpha` = 43°, the edges
+///    study's `polygon_vertex:p0:t1`, against 4.7e-5 on a wall,
 ///    `tests/disturbed_edges.rs::a_lateral_offset_at_an_acute_vertex_costs_a_turn`), and
 ///    under offsets above `accept_tolerance` a robot parked there keeps re-parking. This is
 ///    the target's geometry, not a tolerance: such a target needs position noise below

@@ -333,9 +333,9 @@ pub(crate) fn near_target_maneuvers(
 /// `out` (`omega = (x3* - x̃3) / (len dt)`, `v = 0`): the sequence ends at `(p̃, x3*)`, off x* by
 /// the position offset only. For a robot parked at x* and measured beside it by less than the
 /// acceptance tolerance of the terminal equality (15c) this is the cheap candidate: at rest the
-/// terminal steps cannot move sideways, and where the target heading points out of C (a vertex, a
-/// wall) any drive leaves C, so the Lemma 2 maneuvers and [`near_target_maneuvers`] there turn by
-/// up to pi/2 and back (or leave C). It turns from the first step on (a guess (24) would wait N
+/// terminal steps cannot move sideways, the Lemma 2 maneuvers turn by up to pi/2 and back, and
+/// at a vertex of C whose target heading points out of it both drive directions leave C, so the
+/// [`near_target_maneuvers`] leave C too. It turns from the first step on (a guess (24) would wait N
 /// steps, and a robot whose SQP fails at such states would stand still). Not checked against the
 /// sets (the caller rolls it out and tests it, the terminal equality included). Not a part of
 /// Lemma 2; an extra candidate only.

@@ -24,10 +24,17 @@ pub const MAX_TARGET_HEADING: f64 = 1e6;
 pub const MAX_STAGE_COST: f64 = 1e100;
 
 /// Relative eigenvalue cutoff of [`Ocp::correct_terminal_truncated`]: an eigen-direction of
-/// `J J^T` is inverted only if its eigenvalue is at least this times the largest, so the
-/// correction asks for at most `1e4 |r| / sigma_max(J)` (singular values of `J` down to 1e-4 of
-/// the largest); a direction below it (the lateral one at rest) is left alone.
+/// `J J^T` is inverted only if its eigenvalue is at least this times the largest, so one
+/// correction step asks for at most `1e4 |r| / sigma_max(J)` (singular values of `J` down to
+/// 1e-4 of the largest); a direction below it (the lateral one at rest, where it is exactly
+/// zero) is left alone.
 pub const TERMINAL_RANK_CUTOFF: f64 = 1e-8;
+
+/// Target of the terminal corrections ([`Ocp::correct_terminal`],
+/// [`Ocp::correct_terminal_truncated`]), relative to `max(1, |x*|∞)`: `x_{N+4}` on x* to about
+/// rounding, far below any acceptance tolerance (at least the SQP's feasibility tolerance,
+/// 1e-9 by default).
+pub const TERMINAL_CORRECTION_TOL: f64 = 1e-13;
 
 /// Everything that defines OCP (18).
 ///
@@ -461,7 +468,7 @@ impl Ocp {
     /// Put the rollout's last state on `x*`: Gauss–Newton steps of minimum norm on the inputs of
     /// the four terminal steps, `du = J^T (J J^T)^{-1} (x* - x_{N+4})` with `J` the 3x8 Jacobian
     /// of `x_{N+4}` with respect to `u_N .. u_{N+3}` (the product of the step Jacobians of (6)),
-    /// until `|x_{N+4} - x*|∞ <= 1e-13 max(1, |x*|∞)` or `iterations` steps. `states` receives
+    /// until `|x_{N+4} - x*|∞ <=` [`TERMINAL_CORRECTION_TOL`]` max(1, |x*|∞)` or `iterations` steps. `states` receives
     /// the rollout of the corrected `inputs`. Returns whether the tolerance was reached; the
     /// corrected sequence still has to pass the admissibility test (the correction may leave
     /// the sets). Without allocation (hot path of the real-time mode).
@@ -475,7 +482,7 @@ impl Ocp {
         let m = inputs.len();
         let n = self.spec.horizon;
         let target = self.spec.target;
-        let tol = 1e-13 * target.amax().max(1.0);
+        let tol = TERMINAL_CORRECTION_TOL * target.amax().max(1.0);
         for it in 0..=iterations {
             states[0] = *x0;
             for k in 0..m {
@@ -524,14 +531,20 @@ impl Ocp {
     /// fails: the same Gauss–Newton steps with the pseudo-inverse of `J J^T` truncated to its
     /// eigen-directions of eigenvalue at least [`TERMINAL_RANK_CUTOFF`] times the largest.
     ///
-    /// At rest, or turning on the spot, the four terminal steps cannot move x_{N+4} sideways to
-    /// first order (`d/d omega` of the position of (6) vanishes at `v = 0`), so `J` has rank 2 and
-    /// the lateral part of the residual is not reachable by a small correction; this removes the
-    /// longitudinal and heading parts and leaves the lateral one as it is (the caller's
-    /// admissibility test decides whether it is within the acceptance tolerance). Runs until the
-    /// residual in the inverted directions is at most `1e-13 max(1, |x*|∞)` or `iterations`
-    /// steps; `states` receives the rollout of the corrected `inputs`. Returns `false` on a
-    /// non-finite step (the inputs are then unusable). Without allocation.
+    /// At rest (the four terminal inputs zero) the terminal steps cannot move x_{N+4} sideways to
+    /// first order (`d/d omega` of the position of (6) vanishes at `v = 0`, and every `d/d v`
+    /// points along the one heading), so `J` has rank 2 and the lateral part of the residual is
+    /// not reachable by a small correction; this removes the longitudinal and heading parts and
+    /// leaves the lateral one. Turning, `J` has rank 3 with a small third singular value (0.11 of
+    /// the largest at `omega = 0.2`); the directions are chosen anew at every step, so once a
+    /// step has put a turn into the terminal inputs the lateral direction may pass the cutoff
+    /// and be inverted, by a larger correction (about 2.4e-3 for a lateral miss of 1e-6 and a
+    /// heading miss of 1e-3). Either way the caller's admissibility test decides. Runs until the
+    /// residual in the inverted directions is at most [`TERMINAL_CORRECTION_TOL`]` max(1,
+    /// |x*|∞)` or for `iterations` steps; `states` receives the rollout of the corrected
+    /// `inputs`. Returns `false` if the residual or a step is not finite or `J` vanishes (the
+    /// inputs are then not to be used), `true` otherwise (whether x* is reached is for the
+    /// caller's test). Without allocation.
     pub(crate) fn correct_terminal_truncated(
         &self,
         x0: &State,
@@ -542,8 +555,9 @@ impl Ocp {
         let m = inputs.len();
         let n = self.spec.horizon;
         let target = self.spec.target;
-        let tol = 1e-13 * target.amax().max(1.0);
-        for it in 0..=iterations {
+        let tol = TERMINAL_CORRECTION_TOL * target.amax().max(1.0);
+        let mut step = 0;
+        loop {
             states[0] = *x0;
             for k in 0..m {
                 states[k + 1] = self.model.f(&states[k], &inputs[k]);
@@ -552,7 +566,7 @@ impl Ocp {
             if !r.iter().all(|v| v.is_finite()) {
                 return false;
             }
-            if it == iterations || r.amax() <= tol {
+            if step == iterations || r.amax() <= tol {
                 return true;
             }
             let jac = self.terminal_jacobian(inputs, states);
@@ -583,8 +597,8 @@ impl Ocp {
             for k in n..m {
                 inputs[k] += Input::new(du[2 * (k - n)], du[2 * (k - n) + 1]);
             }
+            step += 1;
         }
-        true
     }
 
     /// Like [`Ocp::evaluate_into`], allocating the states.
@@ -605,7 +619,7 @@ mod tests {
     use crate::maneuver::{guess_24_unchecked, maneuvers};
 
     /// At rest the four terminal steps cannot move x_{N+4} sideways: from a parked plan measured
-    /// off x* by (longitudinal a, lateral b, heading c), the truncated correction removes a and c
+    /// off x* by (longitudinal a, lateral b, heading h), the truncated correction removes a and h
     /// and leaves b as it is (checked on an independent rollout in the target's frame), with a
     /// correction of the order of the residual; the full-rank one inverts a near-singular
     /// `J J^T` there and asks for inputs 1e5 times larger (0.1-0.3, which leave C at a vertex).
@@ -627,8 +641,12 @@ mod tests {
             let d = end - t;
             let (along, side) = (d[0] * c + d[1] * s, -d[0] * s + d[1] * c);
             assert!(along.abs() <= 1e-13 && d[2].abs() <= 1e-13, "{d:?}");
-            // (up to second order: the turn by c moved along a changes the side by about a c)
-            assert!((side - b).abs() <= 1e-13, "side {side} vs {b}");
+            // up to second order: driving `a` back while the heading turns by `h` moves the
+            // side by about `a h / 2` (bounded here by `|a h|` plus rounding)
+            assert!(
+                (side - b).abs() <= (a * h).abs() + 1e-15,
+                "side {side} vs {b}"
+            );
             let du = u.iter().map(|v| v.amax()).fold(0.0, f64::max);
             assert!(
                 du <= 10.0 * (a.abs() + h.abs()) / ocp.model().dt(),

@@ -134,11 +134,12 @@ fn warm_step_along_a_wall_does_not_allocate() {
     );
 }
 
-/// Warm steps of a robot parked at a corner target and measured off it in heading by 1.5e-7
-/// (above `accept_tolerance`; `tests/disturbed_edges.rs`,
-/// `a_robot_parked_on_a_vertex_under_heading_offsets_stays_parked`): the shift misses x* in
-/// heading, the terminal corrections (full-rank, then truncated) and the turn on the spot are
-/// tried, all in reused buffers.
+/// Warm steps of a robot parked at a corner target and measured off it by 1.5e-7 in heading
+/// (above `accept_tolerance`) and 3e-8 sideways (`tests/disturbed_edges.rs`,
+/// `a_robot_parked_on_a_vertex_under_heading_offsets_stays_parked`): the shift misses x*, the
+/// full-rank terminal correction leaves C, the truncated one is run (at 12 of these steps, counted
+/// by a temporary print when this test was written) and the turn on the spot is tried, all in
+/// reused buffers.
 fn warm_parked_step_at_a_corner_does_not_allocate() {
     let target = State::new(2.0, 2.0, 0.0);
     let spec = OcpSpec {
@@ -151,7 +152,9 @@ fn warm_parked_step_at_a_corner_does_not_allocate() {
     let mut small = 0;
     for k in 0..25 {
         let sign = if k % 2 == 0 { 1.0 } else { -1.0 };
-        let m = x + State::new(0.0, 0.0, sign * 1.5e-7);
+        // 3e-8 beside x* into C (below accept_tolerance, out of reach of the four terminal
+        // steps at rest: the full-rank correction leaves C, the truncated one is taken)
+        let m = x + State::new(0.0, -3e-8, sign * 1.5e-7);
         let before = ALLOCS.load(Ordering::SeqCst);
         let rep = c.step_report(&m).unwrap();
         if k >= 3 {
@@ -164,6 +167,7 @@ fn warm_parked_step_at_a_corner_does_not_allocate() {
         counted.iter().all(|&a| a == 0),
         "allocations per parked warm step {counted:?}"
     );
-    // the steps did take the small candidate (not a Lemma 2 re-parking)
+    // the steps were not nominal (the candidate search ran) and kept a small candidate (not a
+    // Lemma 2 re-parking)
     assert!(small >= 20, "{small} of 22 steps with a small candidate");
 }

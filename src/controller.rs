@@ -447,10 +447,14 @@ pub struct StepReport {
 ///    edges-study loops of a robot turning at a vertex that
 ///    `tests/test_campaign.py::test_vertex_targets_under_offsets_of_the_acceptance_tolerance_arrive`
 ///    replays, one, `p0:t1` N = 3 start 0, needs the truncated correction: 0.84 from x* without).
-///    So a robot started with its position within `accept_tolerance` of x* is already parked:
-///    it turns to x3* on the spot and rests up to `accept_tolerance` beside x*, as every
-///    admissible plan ends only within it of x* (before, its cold solve drove a small
-///    correction: in that test of cost 2.5e-3, taking the robot up to 7.9e-4 from x*). A
+///    So a robot started with its position within `accept_tolerance` of x* and its heading
+///    nearly right is already parked: it turns to x3* on the spot and rests up to
+///    `accept_tolerance` beside x*, as every admissible plan ends only within it of x* (before,
+///    its cold solve drove a small correction: in that test of cost 2.5e-3, taking the robot
+///    up to 7.9e-4 from x*); with a large heading error the optimal plan's turn also drives a
+///    little and removes the position offset
+///    (`tests/controller.rs::a_start_within_the_acceptance_tolerance_turns_on_the_spot_and_rests`:
+///    heading 1e-6 off, no drive at all; 0.3 off, the position ends within 1e-9 of x*). A
 ///    lateral offset above `accept_tolerance` must be driven out. Inside C, or on a wall, a
 ///    near-target maneuver does that at a cost of about the offset. Not at a vertex of interior
 ///    angle `alpha < pi/2` whose target heading is the outward normal of an edge: there both

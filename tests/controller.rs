@@ -441,3 +441,46 @@ fn real_time_mode_is_certified_and_close_to_the_converged_controller() {
         assert!(r.sqp.iterations <= 1 || r.path == StepPath::Cold);
     }
 }
+
+/// A robot started with its position within `accept_tolerance` of x* (the tolerance chain's
+/// link 7): with its heading 1e-6 off, the cold solve's plan is the turn on the spot to x3* in
+/// equal parts over all N + 4 steps (no drive: the cheapest admissible plan), and the robot rests
+/// with its position offset as it was; with its heading 0.3 off, the optimal plan's turn also
+/// drives (about 5e-7 m/s) and removes the position offset.
+#[test]
+fn a_start_within_the_acceptance_tolerance_turns_on_the_spot_and_rests() {
+    for n in [1, 3, 5] {
+        for dh in [1e-6, 0.3] {
+            let mut c = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+            let t = *c.ocp().target();
+            let x0 = State::new(t[0] + 3e-8, t[1] - 5e-8, t[2] + dh);
+            let dt = c.ocp().model().dt();
+            let first = c.step_report(&x0).unwrap();
+            let mut x = c.ocp().model().f(&x0, &first.input);
+            let mut drive: f64 = first.input[0].abs();
+            for _ in 0..40 {
+                let u = c.step(&x).unwrap();
+                drive = drive.max(u[0].abs());
+                x = c.ocp().model().f(&x, &u);
+            }
+            let d = x - t;
+            if dh < 0.1 {
+                let omega = -dh / ((n + 4) as f64 * dt);
+                assert!(
+                    first.input[0] == 0.0 && (first.input[1] - omega).abs() <= 1e-15,
+                    "N = {n}: first input {:?}, the turn on the spot is {omega}",
+                    first.input
+                );
+                assert_eq!(drive, 0.0, "N = {n}: a drive of {drive:e}");
+                assert_eq!((x[0], x[1]), (x0[0], x0[1]), "N = {n}: the position moved");
+                assert!(d[2].abs() <= 1e-15, "N = {n}: heading off by {:e}", d[2]);
+            } else {
+                assert!(drive > 1e-8, "N = {n}: no drive");
+                assert!(
+                    d[0].abs().max(d[1].abs()) <= 1e-9 && d[2].abs() <= 1e-4,
+                    "N = {n}: ends off x* by {d:?}"
+                );
+            }
+        }
+    }
+}

@@ -441,9 +441,12 @@ pub struct StepReport {
 ///    (`Ocp::correct_terminal_truncated`) leaves the lateral part to the acceptance test, and
 ///    the turn on the spot (`maneuver::turn_in_place`) is a candidate whenever the position is
 ///    within `accept_tolerance` of x*. The robot stays parked while the *position* offsets stay
-///    below `accept_tolerance`
-///    (`tests/disturbed_edges.rs::a_robot_parked_on_a_vertex_under_heading_offsets_stays_parked`,
-///    carried by the turn on the spot; before, it turned by up to 0.9 rad; of the three
+///    below `accept_tolerance` (tested with heading offsets of 1.2-2 times it and position
+///    offsets up to half of it,
+///    `tests/disturbed_edges.rs::a_robot_parked_on_a_vertex_under_heading_offsets_stays_parked`,
+///    carried by the turn on the spot; before, it turned by up to 0.9 rad; with offsets of norm
+///    `accept_tolerance` itself, 2 of the edges study's 30 loops at the two acute vertices below
+///    still end above 0.1, where the true position drifted past the tolerance; of the three
 ///    edges-study loops of a robot turning at a vertex that
 ///    `tests/test_campaign.py::test_vertex_targets_under_offsets_of_the_acceptance_tolerance_arrive`
 ///    replays, one, `p0:t1` N = 3 start 0, needs the truncated correction: 0.84 from x* without).
@@ -461,8 +464,9 @@ pub struct StepReport {
 ///    drive directions `±x3*` point out of C's cone by at least `pi/2 - alpha`, so every plan
 ///    first turns by about that much (and back): the value jumps from about the offset to O(1)
 ///    (the optimum at a lateral offset of 5e-6: 5.3 at such a vertex, `alpha` = 43°, the edges
-///    study's `polygon_vertex:p0:t1`, against 4.7e-5 on a wall,
-///    `tests/disturbed_edges.rs::a_lateral_offset_at_an_acute_vertex_costs_a_turn`), and
+///    study's `polygon_vertex:p0:t1`, against 4.7e-5 on a wall, measured by
+///    `tests/disturbed_edges.rs::a_lateral_offset_at_an_acute_vertex_costs_a_turn`, which
+///    checks above 1e-2 and below 1e-3), and
 ///    under offsets above `accept_tolerance` a robot parked there keeps re-parking. This is
 ///    the target's geometry, not a tolerance: such a target needs position noise below
 ///    `accept_tolerance` (at most [`MAX_ACCEPT_TOLERANCE`]) to rest at.

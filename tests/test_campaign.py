@@ -641,10 +641,11 @@ def test_edges_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
 def test_vertex_targets_under_offsets_of_the_acceptance_tolerance_arrive(
     name: str, horizon: int, index: int
 ) -> None:
-    # edges-study loops (random offsets of 1e-7 = accept_tolerance) that ended 0.65 / 0.94 /
-    # 1.89 from x* on the build before the truncated terminal correction and the turn on the
-    # spot: the robot reached the vertex and turned away on shifts that missed x* in heading
-    # (the second one still ends 0.84 from x* without the truncated correction)
+    # edges-study loops (random offsets of 1e-7 = accept_tolerance) whose largest error over
+    # the last 20 steps was 0.65 / 0.94 / 1.89 on the build before the truncated terminal
+    # correction and the turn on the spot: the robot reached the vertex and turned away on
+    # shifts that missed x* in heading (the second one still reaches 0.84 without the
+    # truncated correction)
     t = C.edge_targets(names=[name])[0]
     case = {k.name: k for k in C.EDGE_CASES}["disturbed_1e-07"]
     item = next(x for x in C.edge_items([t], [horizon], 5, 0, 80) if index in x.indices)

@@ -719,8 +719,7 @@ impl Controller {
         // (24)): there the Lemma 2 maneuvers turn by up to pi/2 and back, whatever the offset
         let target = ocp.target();
         let dt = ocp.model().dt();
-        if (x[0] - target[0]).abs().max((x[1] - target[1]).abs()) <= self.settings.accept_tolerance
-        {
+        if (x.xy() - target.xy()).amax() <= self.settings.accept_tolerance {
             let mut g = vec![Input::zeros(); n + 4];
             turn_in_place(x, target, dt, &mut g);
             guesses.push(g);
@@ -1181,24 +1180,15 @@ impl Controller {
             // the maneuver off x*; put it back (Gauss-Newton on the four terminal inputs)
             // (first the full-rank correction; where J is near rank 2 it may succeed with a huge,
             // inadmissible step, so then the truncated one)
-            for truncated in [false, true] {
+            for correct in [Ocp::correct_terminal, Ocp::correct_terminal_truncated] {
                 self.guess_u.copy_from_slice(&self.cand_u);
-                let repaired = if truncated {
-                    self.ocp.correct_terminal_truncated(
-                        xs,
-                        &mut self.guess_u,
-                        &mut self.trial_x,
-                        TERMINAL_CORRECTIONS,
-                    )
-                } else {
-                    self.ocp.correct_terminal(
-                        xs,
-                        &mut self.guess_u,
-                        &mut self.trial_x,
-                        TERMINAL_CORRECTIONS,
-                    )
-                };
-                if !repaired {
+                if !correct(
+                    &self.ocp,
+                    xs,
+                    &mut self.guess_u,
+                    &mut self.trial_x,
+                    TERMINAL_CORRECTIONS,
+                ) {
                     continue;
                 }
                 let e = self.ocp.rollout_eval(xs, &self.guess_u, &mut self.trial_x);
@@ -1234,10 +1224,7 @@ impl Controller {
         }
         self.maneuver_buf = ms;
         // parked beside x* by less than the terminal tolerance: the turn on the spot
-        let p_off = (xs[0] - self.ocp.target()[0])
-            .abs()
-            .max((xs[1] - self.ocp.target()[1]).abs());
-        if p_off <= tol {
+        if (xs.xy() - self.ocp.target().xy()).amax() <= tol {
             turn_in_place(
                 xs,
                 self.ocp.target(),

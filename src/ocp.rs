@@ -9,7 +9,7 @@ use crate::sets::{
     aux_point_defined, aux_point_unchecked, HeadingSet, InputSet, TurnRateSet, Workspace,
     TARGET_TOL,
 };
-use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
 
 /// Largest horizon accepted (the QP grows linearly with it; beyond this it is a typo).
 pub const MAX_HORIZON: usize = 10_000;
@@ -468,8 +468,8 @@ impl Ocp {
     /// Put the rollout's last state on `x*`: Gauss–Newton steps of minimum norm on the inputs of
     /// the four terminal steps, `du = J^T (J J^T)^{-1} (x* - x_{N+4})` with `J` the 3x8 Jacobian
     /// of `x_{N+4}` with respect to `u_N .. u_{N+3}` (the product of the step Jacobians of (6)),
-    /// until `|x_{N+4} - x*|∞ <=` [`TERMINAL_CORRECTION_TOL`]` max(1, |x*|∞)` or `iterations` steps. `states` receives
-    /// the rollout of the corrected `inputs`. Returns whether the tolerance was reached; the
+    /// until `|x_{N+4} - x*|∞ <=` [`TERMINAL_CORRECTION_TOL`]` max(1, |x*|∞)` or `iterations`
+    /// steps. `states` receives the rollout of the corrected `inputs`. Returns whether the tolerance was reached; the
     /// corrected sequence still has to pass the admissibility test (the correction may leave
     /// the sets). Without allocation (hot path of the real-time mode).
     pub(crate) fn correct_terminal(
@@ -479,16 +479,9 @@ impl Ocp {
         states: &mut [State],
         iterations: usize,
     ) -> bool {
-        let m = inputs.len();
-        let n = self.spec.horizon;
-        let target = self.spec.target;
-        let tol = TERMINAL_CORRECTION_TOL * target.amax().max(1.0);
+        let tol = TERMINAL_CORRECTION_TOL * self.spec.target.amax().max(1.0);
         for it in 0..=iterations {
-            states[0] = *x0;
-            for k in 0..m {
-                states[k + 1] = self.model.f(&states[k], &inputs[k]);
-            }
-            let r = target - states[m];
+            let r = self.terminal_residual(x0, inputs, states);
             if r.amax() <= tol {
                 return true;
             }
@@ -500,15 +493,34 @@ impl Ocp {
             let Some(inv) = jjt.try_inverse() else {
                 return false;
             };
-            let du = jac.transpose() * (inv * r);
-            if !du.iter().all(|v| v.is_finite()) {
+            if !self.add_terminal_step(inputs, &(jac.transpose() * (inv * r))) {
                 return false;
-            }
-            for k in n..m {
-                inputs[k] += Input::new(du[2 * (k - n)], du[2 * (k - n) + 1]);
             }
         }
         false
+    }
+
+    /// Roll `inputs` out from `x0` into `states`; returns the terminal residual
+    /// `x* - x_{N+4}`.
+    fn terminal_residual(&self, x0: &State, inputs: &[Input], states: &mut [State]) -> State {
+        states[0] = *x0;
+        for k in 0..inputs.len() {
+            states[k + 1] = self.model.f(&states[k], &inputs[k]);
+        }
+        self.spec.target - states[inputs.len()]
+    }
+
+    /// Add the Gauss–Newton step `du` (stacked `u_N .. u_{N+3}`) to the four terminal inputs;
+    /// `false` (nothing added) if it is not finite.
+    fn add_terminal_step(&self, inputs: &mut [Input], du: &SVector<f64, 8>) -> bool {
+        if !du.iter().all(|v| v.is_finite()) {
+            return false;
+        }
+        let n = self.spec.horizon;
+        for k in n..inputs.len() {
+            inputs[k] += Input::new(du[2 * (k - n)], du[2 * (k - n) + 1]);
+        }
+        true
     }
 
     /// `J = [Phi_{M,N+1} B_N, ..., Phi_{M,M} B_{M-1}]`, the 3x8 Jacobian of `x_{N+4}` with
@@ -552,17 +564,10 @@ impl Ocp {
         states: &mut [State],
         iterations: usize,
     ) -> bool {
-        let m = inputs.len();
-        let n = self.spec.horizon;
-        let target = self.spec.target;
-        let tol = TERMINAL_CORRECTION_TOL * target.amax().max(1.0);
+        let tol = TERMINAL_CORRECTION_TOL * self.spec.target.amax().max(1.0);
         let mut step = 0;
         loop {
-            states[0] = *x0;
-            for k in 0..m {
-                states[k + 1] = self.model.f(&states[k], &inputs[k]);
-            }
-            let r = target - states[m];
+            let r = self.terminal_residual(x0, inputs, states);
             if !r.iter().all(|v| v.is_finite()) {
                 return false;
             }
@@ -590,12 +595,8 @@ impl Ocp {
             if kept_residual <= tol {
                 return true;
             }
-            let du = jac.transpose() * w;
-            if !du.iter().all(|v| v.is_finite()) {
+            if !self.add_terminal_step(inputs, &(jac.transpose() * w)) {
                 return false;
-            }
-            for k in n..m {
-                inputs[k] += Input::new(du[2 * (k - n)], du[2 * (k - n) + 1]);
             }
             step += 1;
         }

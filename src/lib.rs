@@ -90,6 +90,6 @@ pub use simulation::{
 };
 pub use sqp::{
     FaultInjection, HessianMode, SqpReport, SqpSettings, SqpSolver, SqpStatus, WarmMultipliers,
-    MAX_ITERATIONS, SCREEN_MARGIN, STALLED_STEP, WARM_QP_MAX_ITERATIONS,
+    INERTIA_CORRECTION_AFTER, MAX_ITERATIONS, SCREEN_MARGIN, STALLED_STEP, WARM_QP_MAX_ITERATIONS,
 };
 pub use theory::{auto_beta, constants, Constants, AUTO_BETA_FACTOR};

@@ -33,6 +33,7 @@ fn warm_steps_do_not_allocate() {
     warm_noisy_step_does_not_allocate();
     warm_step_along_a_wall_does_not_allocate();
     warm_parked_step_at_a_corner_does_not_allocate();
+    warm_inertia_corrected_steps_do_not_allocate();
 }
 
 fn warm_nominal_step_does_not_allocate() {
@@ -170,4 +171,37 @@ fn warm_parked_step_at_a_corner_does_not_allocate() {
     // the steps were not nominal (the candidate search ran) and kept a small candidate (not a
     // Lemma 2 re-parking)
     assert!(small >= 20, "{small} of 22 steps with a small candidate");
+}
+
+/// The robot that a short cold plan leaves at rest 2.9e-8 beside a target 1e-5 inside a corner
+/// (`tests/controller.rs::a_robot_parked_beside_the_target_by_a_short_cold_plan_gets_onto_it`):
+/// its warm SQPs at rest correct the Hessian's inertia (`tmpc::INERTIA_CORRECTION_AFTER`), and
+/// their steps take the merit line search.
+fn warm_inertia_corrected_steps_do_not_allocate() {
+    let spec = OcpSpec {
+        target: State::new(1.99999, 1.99999, 0.25 * std::f64::consts::PI),
+        ..OcpSpec::paper(1)
+    };
+    let settings = ControllerSettings {
+        state_tolerance: 1e-6,
+        ..ControllerSettings::default()
+    };
+    let mut c = Controller::new(spec, settings).unwrap();
+    let mut x = State::new(2.0, 2.0, -0.8343883936407139);
+    let mut counted = Vec::new();
+    let mut converged = 0;
+    for k in 0..30 {
+        let before = ALLOCS.load(Ordering::SeqCst);
+        let rep = c.step_report(&x).unwrap();
+        if k >= 3 {
+            counted.push(ALLOCS.load(Ordering::SeqCst) - before);
+            converged += usize::from(rep.sqp.status == tmpc::SqpStatus::Converged);
+        }
+        x = c.ocp().model().f(&x, &rep.input);
+    }
+    assert!(
+        counted.iter().all(|&a| a == 0),
+        "allocations per warm step {counted:?}"
+    );
+    assert!(converged >= 20, "{converged} of 27 warm SQPs converged");
 }

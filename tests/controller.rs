@@ -484,3 +484,53 @@ fn a_start_within_the_acceptance_tolerance_turns_on_the_spot_and_rests() {
         }
     }
 }
+
+/// The edges study's target 1e-5 inside the north-east corner of the box, heading along the
+/// diagonal, from the corner itself: the cold multistart's winner stops short of convergence
+/// (`NumericalFailure`) with its rollout 2.9e-8 (N = 1) and 9.2e-8 (N = 5) beside x*, within
+/// `accept_tolerance`, so the robot comes to rest beside x*. There the warm SQP meets an
+/// indefinite reduced Hessian at every iteration; with the inertia correction
+/// (`tmpc::INERTIA_CORRECTION_AFTER`) some of them converge and drive the robot onto x*: it ends
+/// 1.1e-9 and 8.5e-10 from x*, after 57 and 4 fallback steps of 80. The build before crawled
+/// along the blockwise PSD projection to the cap of 10 iterations at every step at rest
+/// (200-480 interior-point iterations each) and applied the candidate: 79 and 15 fallback
+/// steps (in the edges study), at N = 1 the robot parked 2.9e-8 beside x* for good. (At N = 1
+/// most of the steps at rest still run the SQP to its cap: a wasted solve, see the README's
+/// Status.)
+#[test]
+fn a_robot_parked_beside_the_target_by_a_short_cold_plan_gets_onto_it() {
+    for (n, most_fallbacks) in [(1, 60), (5, 6)] {
+        let spec = OcpSpec {
+            target: State::new(1.99999, 1.99999, 0.25 * PI),
+            ..OcpSpec::paper(n)
+        };
+        let settings = ControllerSettings {
+            state_tolerance: 1e-6,
+            ..ControllerSettings::default()
+        };
+        let mut c = Controller::new(spec, settings).unwrap();
+        let t = *c.ocp().target();
+        let mut x = State::new(2.0, 2.0, -0.8343883936407139);
+        let first = c.step_report(&x).unwrap();
+        let (_, plan) = c.plan().unwrap();
+        let miss = (plan[plan.len() - 1] - t).amax();
+        // the premise: a cold plan that ends beside x* by more than the SQP's tolerances
+        assert!(
+            miss > 1e-8 && first.sqp.status != tmpc::SqpStatus::Converged,
+            "N = {n}: the cold plan ({:?}) ends {miss:e} from x*",
+            first.sqp.status
+        );
+        x = c.ocp().model().f(&x, &first.input);
+        let mut fallbacks = 0;
+        for _ in 0..79 {
+            let r = c.step_report(&x).unwrap();
+            fallbacks += usize::from(r.path == StepPath::Fallback);
+            x = c.ocp().model().f(&x, &r.input);
+        }
+        let d = (x - t).amax();
+        assert!(
+            fallbacks <= most_fallbacks && d <= 1e-8,
+            "N = {n}: {fallbacks} fallback steps, the robot ends {d:e} from x*"
+        );
+    }
+}

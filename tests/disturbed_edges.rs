@@ -595,3 +595,62 @@ fn a_lateral_offset_at_an_acute_vertex_costs_a_turn() {
         values[1]
     );
 }
+
+/// A robot on a wall of the edges study's hexagon `p3`, heading 1.59 rad away from the target
+/// (its vertex `t1`), measured with offsets of norm 1e-5 in random directions (put back onto C,
+/// the estimator's job): it drives to the target. Its cold plan turns it on the spot; from there
+/// the warm SQP meets an indefinite reduced Hessian at every iteration, and the build before the
+/// inertia correction (`tmpc::INERTIA_CORRECTION_AFTER`) crawled along the blockwise PSD
+/// projection to its cap of 10 iterations at every step (KKT residual 5e-3), while the shift,
+/// carried over the wall by the offset, was inadmissible and the candidate was a guess (24),
+/// which waits: in loop 39 of these 60 seeds the robot stood still for 79 of 80 steps and ended
+/// 1.74 from x* (the edges study's `polygon_vertex:p3:t1` N = 3, offsets 1e-5, start 4, by the
+/// study's own noise: 79 of 80 steps, 1.82). Loops 36 … 41 here; now all six end within 4e-3.
+#[test]
+fn a_robot_on_a_wall_under_offsets_of_1e_5_does_not_stand_still() {
+    let v = [
+        (1.0689600673684894, -0.6683959334285742),
+        (1.109184006292647, 1.2531091961611367),
+        (0.043760046918015244, 1.5479443963549988),
+        (-1.2695218118969809, 0.46799117771763943),
+        (-1.5038778420703398, -0.5294866164328204),
+        (-0.5068429664953493, -1.6110875502300976),
+    ]
+    .map(|(x, y)| nalgebra::Vector2::new(x, y));
+    let spec = OcpSpec {
+        workspace: Workspace::polygon(&v).unwrap(),
+        target: State::new(v[1][0], v[1][1], 1.300822088043813),
+        ..OcpSpec::paper(3)
+    };
+    let settings = ControllerSettings {
+        state_tolerance: 1e-6,
+        ..ControllerSettings::default()
+    };
+    let mut ctrl = Controller::new(spec, settings).unwrap();
+    let target = *ctrl.ocp().target();
+    let model = *ctrl.ocp().model();
+    let ws = ctrl.ocp().workspace().clone();
+    for seed in 36..42u64 {
+        ctrl.reset();
+        let mut rng = Uniform(seed);
+        let mut x = State::new(1.0978616086418385, 0.7122361303407052, -1.5917268277271381);
+        let mut still = 0;
+        for _ in 0..80 {
+            let mut m = x + rng.offset(1e-5);
+            if ws.max_constraint(&m.xy()) > 0.0 {
+                let p = ws.nearest_point(&m.xy());
+                m = State::new(p[0], p[1], m[2]);
+            }
+            let rep = ctrl.step_report(&m).unwrap();
+            still += usize::from(rep.input.amax() == 0.0);
+            x = model.f(&x, &rep.input);
+        }
+        let mut d = x - target;
+        d[2] = (d[2] + PI).rem_euclid(2.0 * PI) - PI;
+        assert!(
+            d.amax() <= 2e-2 && still <= 5,
+            "seed {seed}: {still} of 80 steps stood still, the robot ended {:e} from x*",
+            d.amax()
+        );
+    }
+}

@@ -630,6 +630,22 @@ def test_edges_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert C.main([*argv, "--polygons", "-1"]) == 2
 
 
+def _replay_edge_loop(name: str, horizon: int, case_name: str, index: int) -> dict:
+    """One loop of the edges study, exactly as the study runs it (same seed, start, steps)."""
+    t = C.edge_targets(names=[name])[0]
+    case = {k.name: k for k in C.EDGE_CASES}[case_name]
+    item = next(x for x in C.edge_items([t], [horizon], 5, 0, 80) if index in x.indices)
+    j = list(item.indices).index(index)
+    ctrl = C._edge_controller(t.setup, horizon, case.theorem_beta)
+    seq = np.random.SeedSequence(
+        [item.seed, C._stable_id(t.name), horizon, C._stable_id(case.name), index]
+    )
+    return C.edge_loop(
+        ctrl, t, item.starts[j], item.steps, case, np.random.default_rng(seq), index,
+        item.start_kinds[j],
+    )  # fmt: skip
+
+
 @pytest.mark.parametrize(
     ("name", "horizon", "index"),
     [
@@ -646,17 +662,17 @@ def test_vertex_targets_under_offsets_of_the_acceptance_tolerance_arrive(
     # correction and the turn on the spot: the robot reached the vertex and turned away on
     # shifts that missed x* in heading (the second one still reaches 0.84 without the
     # truncated correction)
-    t = C.edge_targets(names=[name])[0]
-    case = {k.name: k for k in C.EDGE_CASES}["disturbed_1e-07"]
-    item = next(x for x in C.edge_items([t], [horizon], 5, 0, 80) if index in x.indices)
-    j = list(item.indices).index(index)
-    ctrl = C._edge_controller(t.setup, horizon, case.theorem_beta)
-    seq = np.random.SeedSequence(
-        [item.seed, C._stable_id(t.name), horizon, C._stable_id(case.name), index]
-    )
-    rec = C.edge_loop(
-        ctrl, t, item.starts[j], item.steps, case, np.random.default_rng(seq), index,
-        item.start_kinds[j],
-    )  # fmt: skip
+    rec = _replay_edge_loop(name, horizon, "disturbed_1e-07", index)
     assert rec["completed"] and not rec["stuck"], rec["errors"]
     assert rec["neighbourhood"] <= 1e-2, rec["neighbourhood"]
+
+
+def test_a_robot_on_a_wall_under_offsets_of_1e_5_drives_off() -> None:
+    # the edges-study loop that stood on a wall of polygon p3 for 79 of its 80 steps (largest
+    # error over the last 20 steps 1.82): every warm SQP crawled to its cap on the blockwise
+    # PSD projection of an indefinite Hessian and the candidate, a guess (24), waits; with the
+    # inertia correction after INERTIA_CORRECTION_AFTER augmentation failures it arrives
+    rec = _replay_edge_loop("polygon_vertex:p3:t1", 3, "disturbed_1e-05", 4)
+    assert rec["completed"] and not rec["stuck"], rec["errors"]
+    assert rec["fallbacks"] <= 5, rec["fallbacks"]
+    assert rec["neighbourhood"] <= 5e-2, rec["neighbourhood"]

@@ -1,6 +1,8 @@
 //! The QP Hessian: exact Hessian of the Lagrangian per stage, the augmentation by the penalty of
 //! the linearized dynamics and predicted-active rows (checked positive definite by a banded
-//! Cholesky factorization), or the blockwise projection onto the PSD cone.
+//! Cholesky factorization), or, where no penalty makes it positive definite, the blockwise
+//! projection onto the PSD cone, in warm runs after [`INERTIA_CORRECTION_AFTER`] such failures
+//! the inertia correction `+ delta I` instead.
 
 use super::qp::scatter;
 use super::{HessianMode, SqpSolver, AUGMENTATION_ATTEMPTS};
@@ -8,6 +10,34 @@ use nalgebra::{Matrix5, SymmetricEigen};
 
 /// Relative floor for the eigenvalues of the projected exact Hessian blocks.
 pub(crate) const HESSIAN_EIG_FLOOR: f64 = 1e-8;
+
+/// Augmentation failures (no penalty weight `mu` makes the penalized exact Hessian positive
+/// definite: the reduced Hessian has negative curvature) that a warm run meets with the
+/// blockwise projection; from the next one on it shifts the exact Hessian by `delta I` instead
+/// (inertia correction, `delta` from 1e-6 of the Hessian scale, x10 up to the scale) and takes
+/// that iteration's step with the merit line search.
+///
+/// The projection drops the coupling of the blocks through the large dynamics multipliers; where
+/// the curvature stays negative for many iterations its steps crawl: a robot on a wall of the
+/// edges study's hexagon `p3` (target `t1`, N = 3, measured offsets of 1e-5) stood still for 79
+/// of 80 steps, every warm SQP at its cap of 10 iterations with the KKT residual at 5e-3 and the
+/// cost falling by 2.5e-4 per iteration (`tests/disturbed_edges.rs::
+/// a_robot_on_a_wall_under_offsets_of_1e_5_does_not_stand_still`). Where the curvature is
+/// negative for an iteration or two the projection is the better step. Measured: correcting
+/// from the first failure on (from 1e-4 of the scale) raised the warm steps applying the
+/// fallback under sigma = 1e-2 noise along the Section VI loops from 9 / 0 / 7 to 23 / 6 / 15
+/// of 885 at N = 1 / 5 / 10, and the edges study's disturbed loops ending above 1e-2 / 0.1 / 1 m
+/// from 54 / 29 / 10 to 87 / 34 / 15; after 3 failures: 9 / 0 / 8, the same SQP iterations per
+/// step at N = 1 … 20, and 53 / 24 / 10 from 1e-4 (one of the acute-vertex loops that
+/// `tests/test_campaign.py` replays then ended 0.92 from x*), 47 / 21 / 10 from 1e-6. With full
+/// steps instead of the line search 3 of 60 seeded loops of the hexagon wall above ended more
+/// than 0.05 from x* (255 fallback steps; 0 and 4 with it). The cold multistart keeps the
+/// projection (its global-optimum rate is measured with it).
+pub const INERTIA_CORRECTION_AFTER: usize = 3;
+
+/// First shift of the inertia correction, relative to the largest entry of the stage Hessians
+/// (at least 1); see [`INERTIA_CORRECTION_AFTER`].
+pub(crate) const INERTIA_SHIFT_START: f64 = 1e-6;
 
 /// Half-bandwidth of the QP Hessian in the interleaved variable order (stage block plus the
 /// coupling of `(x_k, u_k)` with `x_{k+1}` through the dynamics penalty).
@@ -135,6 +165,32 @@ impl SqpSolver {
         true
     }
 
+    /// Assemble the exact Lagrangian blocks plus `shift I` (none if 0) with the penalty weight
+    /// `mu` = `scale`, raised x100 up to [`AUGMENTATION_ATTEMPTS`] times, until the band is
+    /// positive definite; that weight, or `None`.
+    fn augment(&mut self, use_multipliers: bool, scale: f64, shift: f64) -> Option<f64> {
+        let mut trial = scale;
+        for _ in 0..AUGMENTATION_ATTEMPTS {
+            self.assemble_band(
+                |s, k| {
+                    let mut h = s.lagrangian_block(k, use_multipliers);
+                    if shift > 0.0 {
+                        for i in 0..5 {
+                            h[(i, i)] += shift;
+                        }
+                    }
+                    h
+                },
+                trial,
+            );
+            if self.band_is_positive_definite() {
+                return Some(trial);
+            }
+            trial *= 100.0;
+        }
+        None
+    }
+
     /// Fill P, q, A, b of the normal QP at the current evaluation.
     pub(super) fn fill_qp(&mut self, use_multipliers: bool) {
         pub(super) const W: usize = HESSIAN_BANDWIDTH + 1;
@@ -151,6 +207,7 @@ impl SqpSolver {
                 );
             }
             HessianMode::ExactAugmented => {
+                self.inertia_corrected = false;
                 self.aug_rows.clear();
                 if use_multipliers {
                     let threshold = self.active_threshold();
@@ -164,23 +221,26 @@ impl SqpSolver {
                 for k in 0..self.lay.m {
                     scale = scale.max(self.lagrangian_block(k, use_multipliers).amax());
                 }
-                let mut ok = false;
-                let mut trial = scale;
-                for _ in 0..AUGMENTATION_ATTEMPTS {
-                    self.assemble_band(|s, k| s.lagrangian_block(k, use_multipliers), trial);
-                    if self.band_is_positive_definite() {
-                        ok = true;
-                        mu = trial;
-                        break;
+                let mut augmented = self.augment(use_multipliers, scale, 0.0);
+                if augmented.is_none() {
+                    self.augmentation_failures += 1;
+                    if self.inertia_correction
+                        && self.augmentation_failures > INERTIA_CORRECTION_AFTER
+                    {
+                        let mut delta = INERTIA_SHIFT_START * scale;
+                        while augmented.is_none() && delta <= scale {
+                            augmented = self.augment(use_multipliers, scale, delta);
+                            delta *= 10.0;
+                        }
+                        self.inertia_corrected = augmented.is_some();
                     }
-                    trial *= 100.0;
                 }
-                if !ok {
-                    self.fallbacks_to_projection += 1;
-                    self.assemble_band(
+                match augmented {
+                    Some(weight) => mu = weight,
+                    None => self.assemble_band(
                         |s, k| project_psd(&s.lagrangian_block(k, use_multipliers)),
                         0.0,
-                    );
+                    ),
                 }
             }
         }

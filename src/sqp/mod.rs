@@ -52,6 +52,7 @@ mod qp;
 
 use self::constraints::StageEval;
 use self::hessian::HESSIAN_BANDWIDTH;
+pub use self::hessian::INERTIA_CORRECTION_AFTER;
 use self::layout::Layout;
 use self::qp::{
     attach_deadline, clarabel_settings, copy_into_elastic, prebuild, solve_qp, ActiveSet, Qp,
@@ -75,7 +76,10 @@ pub enum HessianMode {
     /// dynamics rows. On the QP's feasible set the penalty vanishes, so the QP step is the exact
     /// Newton–SQP step whenever the penalized Hessian is positive definite (checked by a banded
     /// Cholesky factorization, with `mu` raised up to 3 times); otherwise
-    /// the iteration falls back to the blockwise projection.
+    /// the iteration falls back to the blockwise projection, and a warm run (one started from
+    /// the previous solve's multipliers) that needs the fallback more than
+    /// [`INERTIA_CORRECTION_AFTER`] times shifts the exact Hessian by `delta I` instead and
+    /// takes those steps with the merit line search.
     ExactAugmented,
 }
 
@@ -394,8 +398,15 @@ pub struct SqpSolver {
     rho: f64,
     band: Vec<f64>, // lower band of the QP Hessian, (i, i - j) at i * (BW + 1) + (i - j)
     chol: Vec<f64>, // its banded Cholesky factor (positive-definiteness test)
-    /// How often the last solve fell back from the augmented to the projected Hessian.
-    fallbacks_to_projection: usize,
+    /// How often the augmentation failed in the current solve (see
+    /// [`hessian::INERTIA_CORRECTION_AFTER`]).
+    augmentation_failures: usize,
+    /// Whether the current solve corrects the inertia after repeated augmentation failures
+    /// (warm runs).
+    inertia_correction: bool,
+    /// Whether the current iteration's QP Hessian is the inertia-corrected one (its step then
+    /// takes the line search).
+    inertia_corrected: bool,
     /// Slot range of every inequality row in the constraint pattern (entries are contiguous).
     ineq_slots: Vec<(usize, usize)>,
     /// Inequality rows predicted active (positive multiplier) and added to the penalty.
@@ -573,7 +584,9 @@ impl SqpSolver {
             rho: 1.0,
             band: vec![0.0; lay.n * (HESSIAN_BANDWIDTH + 1)],
             chol: vec![0.0; lay.n * (HESSIAN_BANDWIDTH + 1)],
-            fallbacks_to_projection: 0,
+            augmentation_failures: 0,
+            inertia_correction: false,
+            inertia_corrected: false,
             ineq_slots,
             aug_rows: Vec::with_capacity(rows),
             mu: 0.0,
@@ -809,7 +822,8 @@ impl SqpSolver {
             solve_time: Duration::ZERO,
         };
         let exact = self.settings.hessian != HessianMode::GaussNewton;
-        self.fallbacks_to_projection = 0;
+        self.augmentation_failures = 0;
+        self.inertia_correction = warm_multipliers;
         self.stopped_as_duplicate = false;
         let mut faults = FaultCounter::new(self.settings.faults.qp_failure_period);
         let mut have_multipliers = warm_multipliers;
@@ -875,7 +889,9 @@ impl SqpSolver {
                 break;
             }
             self.update_merit_parameter(zmax, elastic);
-            let Some((alpha, dphi)) = self.line_search(cost, full_steps) else {
+            // an inertia-corrected step is not a Newton step: it backtracks on the merit
+            let full_step = full_steps && !self.inertia_corrected;
+            let Some((alpha, dphi)) = self.line_search(cost, full_step) else {
                 report.status = SqpStatus::NumericalFailure;
                 break;
             };

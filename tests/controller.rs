@@ -491,12 +491,13 @@ fn a_start_within_the_acceptance_tolerance_turns_on_the_spot_and_rests() {
 /// `accept_tolerance`, so the robot comes to rest beside x*. There the warm SQP meets an
 /// indefinite reduced Hessian at every iteration; with the inertia correction
 /// (`tmpc::INERTIA_CORRECTION_AFTER`) some of them converge and drive the robot onto x*: it ends
-/// 1.1e-9 and 8.5e-10 from x*, after 57 and 4 fallback steps of 80. The build before crawled
-/// along the blockwise PSD projection to the cap of 10 iterations at every step at rest
-/// (200-480 interior-point iterations each) and applied the candidate: 79 and 15 fallback
-/// steps (in the edges study), at N = 1 the robot parked 2.9e-8 beside x* for good. (At N = 1
-/// most of the steps at rest still run the SQP to its cap: a wasted solve, see the README's
-/// Status.)
+/// 1.1e-9 and 8.5e-10 from x*, after 57 and 4 fallback steps of 80 (at N = 1 mostly after
+/// converged SQPs whose result was no cheaper than the candidate). The build before crawled
+/// along the blockwise PSD projection: at N = 1 to the cap of 10 iterations at every step at
+/// rest (200-480 interior-point iterations each), applying the candidate at 79 steps, the robot
+/// parked 2.9e-8 beside x* for good; at N = 5 15 fallback steps (the distance bound alone does
+/// not tell the builds apart there). At N = 3 the edges study counts more fallback steps now:
+/// 27 against 1.
 #[test]
 fn a_robot_parked_beside_the_target_by_a_short_cold_plan_gets_onto_it() {
     for (n, most_fallbacks) in [(1, 60), (5, 6)] {

@@ -596,16 +596,17 @@ fn a_lateral_offset_at_an_acute_vertex_costs_a_turn() {
     );
 }
 
-/// A robot on a wall of the edges study's hexagon `p3`, heading 1.59 rad away from the target
-/// (its vertex `t1`), measured with offsets of norm 1e-5 in random directions (put back onto C,
-/// the estimator's job): it drives to the target. Its cold plan turns it on the spot; from there
+/// A robot on a wall of the edges study's hexagon `p3`, heading -1.59 rad (about pi from the
+/// direction to the target, its vertex `t1`), measured with offsets of norm 1e-5 in random
+/// directions (put back onto C, the estimator's job): it drives to the target. Its cold plan turns it on the spot; from there
 /// the warm SQP meets an indefinite reduced Hessian at every iteration, and the build before the
 /// inertia correction (`tmpc::INERTIA_CORRECTION_AFTER`) crawled along the blockwise PSD
 /// projection to its cap of 10 iterations at every step (KKT residual 5e-3), while the shift,
 /// carried over the wall by the offset, was inadmissible and the candidate was a guess (24),
 /// which waits: in loop 39 of these 60 seeds the robot stood still for 79 of 80 steps and ended
 /// 1.74 from x* (the edges study's `polygon_vertex:p3:t1` N = 3, offsets 1e-5, start 4, by the
-/// study's own noise: 79 of 80 steps, 1.82). Loops 36 … 41 here; now all six end within 4e-3.
+/// study's own noise: 79 of 80 steps, 1.82). Loops 36 … 41 here (only 39 failed before); now
+/// all six end within 4e-3.
 #[test]
 fn a_robot_on_a_wall_under_offsets_of_1e_5_does_not_stand_still() {
     let v = [

@@ -14,8 +14,9 @@ pub(crate) const HESSIAN_EIG_FLOOR: f64 = 1e-8;
 /// Augmentation failures (no penalty weight `mu` makes the penalized exact Hessian positive
 /// definite: the reduced Hessian has negative curvature) that a warm run meets with the
 /// blockwise projection; from the next one on it shifts the exact Hessian by `delta I` instead
-/// (inertia correction, `delta` from 1e-6 of the Hessian scale, x10 up to the scale) and takes
-/// that iteration's step with the merit line search.
+/// (inertia correction, `delta` from 1e-6 of the Hessian scale, x10 while not above the scale;
+/// if none makes it positive definite, the projection) and takes that iteration's step with the
+/// merit line search.
 ///
 /// The projection drops the coupling of the blocks through the large dynamics multipliers; where
 /// the curvature stays negative for many iterations its steps crawl: a robot on a wall of the
@@ -38,6 +39,10 @@ pub const INERTIA_CORRECTION_AFTER: usize = 3;
 /// First shift of the inertia correction, relative to the largest entry of the stage Hessians
 /// (at least 1); see [`INERTIA_CORRECTION_AFTER`].
 pub(crate) const INERTIA_SHIFT_START: f64 = 1e-6;
+
+/// Most shifts of the inertia correction (x10 each, from [`INERTIA_SHIFT_START`] up to the
+/// scale; a bound also where the scale is not finite).
+pub(crate) const INERTIA_SHIFTS: usize = 7;
 
 /// Half-bandwidth of the QP Hessian in the interleaved variable order (stage block plus the
 /// coupling of `(x_k, u_k)` with `x_{k+1}` through the dynamics penalty).
@@ -166,8 +171,8 @@ impl SqpSolver {
     }
 
     /// Assemble the exact Lagrangian blocks plus `shift I` (none if 0) with the penalty weight
-    /// `mu` = `scale`, raised x100 up to [`AUGMENTATION_ATTEMPTS`] times, until the band is
-    /// positive definite; that weight, or `None`.
+    /// `mu` = `scale`, raised x100 between tries, at most [`AUGMENTATION_ATTEMPTS`] tries, until
+    /// the band is positive definite; that weight, or `None`.
     fn augment(&mut self, use_multipliers: bool, scale: f64, shift: f64) -> Option<f64> {
         let mut trial = scale;
         for _ in 0..AUGMENTATION_ATTEMPTS {
@@ -196,6 +201,7 @@ impl SqpSolver {
         pub(super) const W: usize = HESSIAN_BANDWIDTH + 1;
         self.fill_a_slots();
         let mut mu = 0.0;
+        self.inertia_corrected = false;
         match self.settings.hessian {
             HessianMode::GaussNewton => {
                 self.assemble_band(|s, k| s.stages[k].cost.gauss_newton, 0.0);
@@ -207,7 +213,6 @@ impl SqpSolver {
                 );
             }
             HessianMode::ExactAugmented => {
-                self.inertia_corrected = false;
                 self.aug_rows.clear();
                 if use_multipliers {
                     let threshold = self.active_threshold();
@@ -226,9 +231,14 @@ impl SqpSolver {
                     self.augmentation_failures += 1;
                     if self.inertia_correction
                         && self.augmentation_failures > INERTIA_CORRECTION_AFTER
+                        && scale.is_finite()
                     {
+                        // delta = 1e-6, 1e-5, ... times the scale while not above it
                         let mut delta = INERTIA_SHIFT_START * scale;
-                        while augmented.is_none() && delta <= scale {
+                        for _ in 0..INERTIA_SHIFTS {
+                            if augmented.is_some() || delta > scale {
+                                break;
+                            }
                             augmented = self.augment(use_multipliers, scale, delta);
                             delta *= 10.0;
                         }

@@ -41,7 +41,7 @@ pub const INERTIA_CORRECTION_AFTER: usize = 3;
 pub(crate) const INERTIA_SHIFT_START: f64 = 1e-6;
 
 /// Most shifts of the inertia correction (x10 each, from [`INERTIA_SHIFT_START`] up to the
-/// scale; a bound also where the scale is not finite).
+/// scale).
 pub(crate) const INERTIA_SHIFTS: usize = 7;
 
 /// Half-bandwidth of the QP Hessian in the interleaved variable order (stage block plus the
@@ -196,6 +196,26 @@ impl SqpSolver {
         None
     }
 
+    /// The inertia correction: [`SqpSolver::augment`] with the shifts `delta` = 1e-6, 1e-5, ...
+    /// times `scale` while not above it; the first weight that works, or `None` (also for a
+    /// non-finite `scale`).
+    fn correct_inertia(&mut self, use_multipliers: bool, scale: f64) -> Option<f64> {
+        if !scale.is_finite() {
+            return None;
+        }
+        let mut delta = INERTIA_SHIFT_START * scale;
+        for _ in 0..INERTIA_SHIFTS {
+            if delta > scale {
+                break;
+            }
+            if let Some(weight) = self.augment(use_multipliers, scale, delta) {
+                return Some(weight);
+            }
+            delta *= 10.0;
+        }
+        None
+    }
+
     /// Fill P, q, A, b of the normal QP at the current evaluation.
     pub(super) fn fill_qp(&mut self, use_multipliers: bool) {
         pub(super) const W: usize = HESSIAN_BANDWIDTH + 1;
@@ -231,17 +251,8 @@ impl SqpSolver {
                     self.augmentation_failures += 1;
                     if self.inertia_correction
                         && self.augmentation_failures > INERTIA_CORRECTION_AFTER
-                        && scale.is_finite()
                     {
-                        // delta = 1e-6, 1e-5, ... times the scale while not above it
-                        let mut delta = INERTIA_SHIFT_START * scale;
-                        for _ in 0..INERTIA_SHIFTS {
-                            if augmented.is_some() || delta > scale {
-                                break;
-                            }
-                            augmented = self.augment(use_multipliers, scale, delta);
-                            delta *= 10.0;
-                        }
+                        augmented = self.correct_inertia(use_multipliers, scale);
                         self.inertia_corrected = augmented.is_some();
                     }
                 }

@@ -824,7 +824,6 @@ impl SqpSolver {
         let exact = self.settings.hessian != HessianMode::GaussNewton;
         self.augmentation_failures = 0;
         self.inertia_correction = warm_multipliers;
-        self.inertia_corrected = false;
         self.stopped_as_duplicate = false;
         let mut faults = FaultCounter::new(self.settings.faults.qp_failure_period);
         let mut have_multipliers = warm_multipliers;

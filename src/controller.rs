@@ -69,7 +69,9 @@ pub struct ControllerSettings {
     /// 0.6 of the one-thread time (README, Benchmarks).
     pub multistart_threads: usize,
     /// SQP iteration cap of a warm step (the cold multistart uses `sqp.max_iterations`). A warm
-    /// step that needs more is cut short: the certified candidate covers it.
+    /// step that needs more is cut short: its iterate, with the terminal equality repaired, is
+    /// applied if it is certified, else the certified candidate; where that candidate waits,
+    /// the next step's SQP resumes from the iterate (see [`Controller`]).
     pub warm_max_iterations: usize,
     /// Certified real-time mode (default false): a warm step solves one QP, puts the terminal
     /// state of the result on x* by a minimum-norm Gauss–Newton correction of the four terminal
@@ -83,7 +85,8 @@ pub struct ControllerSettings {
     /// multipliers), instead of from the candidate itself. Along smooth closed loops that
     /// correction changes little from step to step, so the first QP starts much closer to the
     /// solution (default true). It changes only the SQP's starting point: the certified
-    /// candidate and the acceptance test are the same.
+    /// candidate and the acceptance test are the same. (A step whose SQP resumes the iterate
+    /// of a step that waited, see [`Controller`], adds no correction.)
     pub warm_start_prediction: bool,
     /// Full SQP steps in the converged warm step (default true): every QP step of a warm solve
     /// is taken in full, as a fixed-step SQP does (acados' default globalization), with the
@@ -370,6 +373,26 @@ pub struct StepReport {
 ///   more expensive than the candidate, otherwise
 ///   the candidate is applied. So an admissible input is returned for every state in X∩E, and
 ///   at nominal steps `V(x_{k+1}) <= cost(candidate)`.
+/// * *An SQP cut off* by `warm_max_iterations` or the time budget stops at an iterate that
+///   misses x* by about the square of its last step (the terminal equality is linearized). In
+///   the converged mode, where only that fails, its terminal inputs get the shift's
+///   Gauss–Newton repair before it is certified like any result (at a warm cap of 2 along the
+///   Section VI loops: 84 and 64 of 180 steps fell back at N = 1 and 5 before, 3 and 0 now,
+///   `tests/controller.rs::a_warm_sqp_cut_off_by_its_cap_applies_its_repaired_iterate`; the
+///   real-time mode has its own correction). Where the candidate applied instead *waits* (its
+///   first input is zero, as a guess (24)'s), the robot stands still and the next step's OCP is
+///   this one's up to the measured offset: in both modes the next SQP resumes from the iterate,
+///   its multipliers, merit parameter and count of failed Hessian augmentations
+///   ([`crate::WarmMultipliers::Kept`]; not after [`Controller::solve`], a cold step or a
+///   change of the heading frame), so iterations add up across the waiting steps. Before,
+///   every such SQP started again from the guess's shift and, where one step's iterations never
+///   sufficed, the robot waited for good. Hexagon-wall loops under offsets of 1e-5 (seeds
+///   0 … 59, measured): at a warm cap of 3, 56 of 60 stood still for up to 79 of 80 steps and
+///   ended up to 1.9 from x*, now all 60 end within 2e-2, standing still at most 3 steps
+///   farther than 0.1 from x*; in the real-time mode 12 of 60 ended above 2e-2 (up to 73 steps
+///   standing), now 1 (3.2e-2, hovering near x*). The test
+///   (`tests/disturbed_edges.rs::a_robot_waiting_for_a_capped_warm_sqp_resumes_it`) runs seeds
+///   54 … 59 at the cap of 3.
 /// * Remark 3: a heading outside E is brought into E by a shift of `2 pi j` (the robot's pose is
 ///   the same); reported in [`StepReport::heading_shift`]. Can be turned off.
 ///
@@ -515,6 +538,15 @@ pub struct Controller {
     /// (not nominal, re-anchored).
     base_u: Vec<Input>,
     base_x: Vec<State>,
+    /// The last warm SQP was cut off (iteration cap or time budget) and the candidate applied
+    /// waits (its first input is zero): the robot stands still, the next step's OCP is this one's up to the measured
+    /// offset, and its SQP resumes from this one's iterate (`resume_u`/`resume_x`, the
+    /// multipliers as they are) instead of starting again from the shifted guess.
+    resume: bool,
+    resume_u: Vec<Input>,
+    resume_x: Vec<State>,
+    /// This step's SQP resumed (see `resume`): its result is no correction of a base.
+    resumed: bool,
     last: Option<StepReport>,
     /// End of the time budget of the current step or solve ([`SqpSettings::time_budget`]).
     deadline: Option<Instant>,
@@ -556,6 +588,10 @@ impl Controller {
             guess_x: vec![State::zeros(); m + 1],
             base_u: vec![Input::zeros(); m],
             base_x: vec![State::zeros(); m + 1],
+            resume: false,
+            resume_u: vec![Input::zeros(); m],
+            resume_x: vec![State::zeros(); m + 1],
+            resumed: false,
             last: None,
             deadline: None,
             ocp,
@@ -592,6 +628,7 @@ impl Controller {
         self.have_plan = false;
         self.have_corr = false;
         self.corr_smooth = false;
+        self.resume = false;
         self.last = None;
     }
     /// Report of the last step.
@@ -677,13 +714,17 @@ impl Controller {
         Ok((xs, shift, projection))
     }
 
-    /// Cold solve of OCP (18) from `x0` (multistart). Does not change the warm start.
+    /// Cold solve of OCP (18) from `x0` (multistart). Does not change the plan the next
+    /// [`Controller::step`] shifts; the multistart reuses the SQP solver, so an unfinished
+    /// iterate of a waiting step is not resumed after it (see [`Controller`]).
     ///
     /// # Errors
     /// `x0` not finite, outside X, or (with heading normalization off) outside E.
     pub fn solve(&mut self, x0: &State) -> Result<Solution> {
         self.start_budget(Instant::now());
         let (xs, shift, _) = self.normalize("x0", x0)?;
+        // the multistart reuses the SQP solver: its multipliers are no longer the iterate's
+        self.resume = false;
         let mut sol = self.multistart(&xs)?;
         for x in sol.states.iter_mut() {
             x[2] += shift;
@@ -1166,39 +1207,23 @@ impl Controller {
     /// guesses (24) ending with a near-target maneuver, `maneuver::near_target_maneuvers`, and
     /// with the position within `accept_tolerance` of x* the turn on the spot,
     /// `maneuver::turn_in_place`). Lemma 2 guarantees a guess for every `xs` in X∩E.
-    /// At a nominal step the shift (corrected or not, a continuation or not) is also the SQP's
-    /// warm start, in `base_u`/`base_x`: it is closer to the solution than a guess (24).
+    /// At a nominal step the shift (corrected or not, a continuation or not) is also the base
+    /// of the SQP's warm start, in `base_u`/`base_x`: it is closer to the solution than a guess
+    /// (24) (unless the SQP resumes a waiting step's iterate, see [`Controller`]).
     fn certified_candidate(&mut self, xs: &State, nominal: bool) -> Result<SequenceEval> {
         let tol = self.settings.accept_tolerance;
         self.shift_plan();
         let mut shifted = self.ocp.rollout_eval(xs, &self.cand_u, &mut self.cand_x);
-        if shifted.first_step_violation <= SET_TOL
-            && shifted.inequality_violation <= tol
-            && shifted.max_violation > tol
-        {
-            // only the terminal equality fails: a measured state off the predicted one carries
-            // the maneuver off x*; put it back (Gauss-Newton on the four terminal inputs)
-            // (first the full-rank correction; where J is near rank 2 it may succeed with a huge,
-            // inadmissible step, so then the truncated one)
-            for correct in [Ocp::correct_terminal, Ocp::correct_terminal_truncated] {
-                self.guess_u.copy_from_slice(&self.cand_u);
-                if !correct(
-                    &self.ocp,
-                    xs,
-                    &mut self.guess_u,
-                    &mut self.trial_x,
-                    TERMINAL_CORRECTIONS,
-                ) {
-                    continue;
-                }
-                let e = self.ocp.rollout_eval(xs, &self.guess_u, &mut self.trial_x);
-                if admissible_continuation(&e, tol) {
-                    self.cand_u.copy_from_slice(&self.guess_u);
-                    self.cand_x.copy_from_slice(&self.trial_x);
-                    shifted = e;
-                    break;
-                }
-            }
+        // a measured state off the predicted one can carry the maneuver off x*
+        if let Some(e) = repair_terminal(
+            &self.ocp,
+            xs,
+            &shifted,
+            tol,
+            [&mut self.cand_u, &mut self.guess_u],
+            [&mut self.cand_x, &mut self.trial_x],
+        ) {
+            shifted = e;
         }
         if nominal {
             // the warm start of a nominal step is the shift, admissible or not
@@ -1296,8 +1321,13 @@ impl Controller {
         let mut pred = self.plan_x[1];
         pred[2] += self.plan_shift - shift;
         let nominal = self.have_plan && (pred - xs).amax() <= self.settings.nominal_tolerance;
+        // an iterate to resume is in the plan's frame
+        self.resume &= self.plan_shift == shift;
         let mut report = if self.have_plan {
-            let cand = self.certified_candidate(&xs, nominal)?;
+            let cand = self.certified_candidate(&xs, nominal).inspect_err(|_| {
+                // no SQP ran: what it would resume is two samples old
+                self.resume = false;
+            })?;
             let rep = self.warm_solve(&xs, &pred, nominal);
             self.apply_warm(&xs, nominal, &cand, rep)
         } else {
@@ -1314,6 +1344,7 @@ impl Controller {
 
     /// A cold step: the multistart's solution becomes the plan.
     fn apply_cold(&mut self, xs: &State) -> Result<StepReport> {
+        self.resume = false;
         let sol = self.multistart(xs)?;
         self.plan_u.copy_from_slice(&sol.inputs);
         self.plan_x.copy_from_slice(&sol.states);
@@ -1347,6 +1378,8 @@ impl Controller {
     /// defect carries the disturbance; a rollout from `xs` instead would carry it, amplified,
     /// into every node (multiple shooting accepts the infeasible start, and the certified
     /// candidate stays the cheaper admissible one of the re-anchored shift and the guesses (24)).
+    /// After a step that waited with its SQP cut off, either way from that SQP's iterate instead
+    /// (`resume`).
     fn warm_solve(&mut self, xs: &State, pred: &State, nominal: bool) -> SqpReport {
         let cap = if self.settings.real_time {
             1
@@ -1363,10 +1396,19 @@ impl Controller {
         }
         // a step that is not nominal adds the correction only if it is smooth (see
         // `CORRECTION_SMOOTHNESS`)
-        let predict =
-            self.settings.warm_start_prediction && self.have_corr && (nominal || self.corr_smooth);
-        self.guess_u.copy_from_slice(&self.base_u);
-        self.guess_x.copy_from_slice(&self.base_x);
+        self.resumed = self.resume;
+        self.resume = false;
+        let predict = !self.resumed
+            && self.settings.warm_start_prediction
+            && self.have_corr
+            && (nominal || self.corr_smooth);
+        if self.resumed {
+            self.guess_u.copy_from_slice(&self.resume_u);
+            self.guess_x.copy_from_slice(&self.resume_x);
+        } else {
+            self.guess_u.copy_from_slice(&self.base_u);
+            self.guess_x.copy_from_slice(&self.base_x);
+        }
         if predict {
             for (g, c) in self.guess_u.iter_mut().zip(&self.corr_u) {
                 *g += c;
@@ -1375,7 +1417,9 @@ impl Controller {
                 *g += c;
             }
         }
-        let multipliers = if predict {
+        let multipliers = if self.resumed {
+            WarmMultipliers::Kept
+        } else if predict {
             WarmMultipliers::Predicted
         } else {
             WarmMultipliers::Shifted
@@ -1427,12 +1471,29 @@ impl Controller {
                 &mut self.trial_x,
                 REAL_TIME_CORRECTIONS,
             );
-        let e = self.ocp.rollout_eval(xs, &self.result_u, &mut self.trial_x);
+        let mut e = self.ocp.rollout_eval(xs, &self.result_u, &mut self.trial_x);
+        let tol = self.settings.accept_tolerance;
+        // the converged mode: an SQP cut off (cap or time budget) whose iterate misses only the
+        // terminal equality gets the candidate's terminal repair (certified below like any result; not
+        // `acceptable`, so no prediction is taken from it)
+        if !self.settings.real_time
+            && matches!(rep.status, SqpStatus::IterationLimit | SqpStatus::TimeLimit)
+        {
+            if let Some(r) = repair_terminal(
+                &self.ocp,
+                xs,
+                &e,
+                tol,
+                [&mut self.result_u, &mut self.guess_u],
+                [&mut self.trial_x, &mut self.guess_x],
+            ) {
+                e = r;
+            }
+        }
         let acceptable = rep.status == SqpStatus::Converged || corrected;
         // no less strict than the candidate: at a nominal step with an admissible candidate the
         // result must be admissible (so the plans of an undisturbed loop stay admissible, as
         // Theorem 6's shift needs); otherwise a continuation, as the candidate is
-        let tol = self.settings.accept_tolerance;
         let fits = if nominal && admissible(cand, tol) {
             admissible(&e, tol)
         } else {
@@ -1446,7 +1507,7 @@ impl Controller {
         if had_corr {
             self.prev_corr_u.copy_from_slice(&self.corr_u);
         }
-        self.have_corr = use_sqp && acceptable;
+        self.have_corr = use_sqp && acceptable && !self.resumed;
         self.corr_smooth = false;
         if self.have_corr {
             for k in 0..self.base_u.len() {
@@ -1490,6 +1551,15 @@ impl Controller {
             self.plan_x.copy_from_slice(&self.cand_x);
             (StepPath::Fallback, cand.cost, cand.max_violation)
         };
+        // the robot waits and the SQP was cut off (cap or time budget): the next step goes on
+        // from its iterate (same OCP up to the measured offset), so that its iterations add up
+        self.resume = !use_sqp
+            && matches!(rep.status, SqpStatus::IterationLimit | SqpStatus::TimeLimit)
+            && self.plan_u[0] == Input::zeros();
+        if self.resume {
+            self.resume_u.copy_from_slice(self.solver.inputs());
+            self.resume_x.copy_from_slice(self.solver.states());
+        }
         StepReport {
             input: self.plan_u[0],
             value,
@@ -1712,6 +1782,44 @@ fn admissible(e: &SequenceEval, tol: f64) -> bool {
 /// (`accept_tolerance`).
 fn admissible_continuation(e: &SequenceEval, tol: f64) -> bool {
     e.first_step_violation <= SET_TOL && e.max_violation <= tol
+}
+
+/// The terminal repair of a sequence (`seq[0]`, rolled out from `xs` into `states[0]`, with
+/// evaluation `e`) that fails only its terminal equality: Gauss-Newton on the four terminal
+/// inputs puts its end back on x*, first the full-rank correction ([`Ocp::correct_terminal`]),
+/// and where that fails or leaves the sets (where J is near rank 2 it may succeed with a huge
+/// step) the truncated one ([`Ocp::correct_terminal_truncated`]). If a repaired sequence is an
+/// admissible continuation it replaces `seq[0]`/`states[0]` and its evaluation is returned;
+/// `seq[1]`/`states[1]` are scratch. Without allocation.
+fn repair_terminal(
+    ocp: &Ocp,
+    xs: &State,
+    e: &SequenceEval,
+    tol: f64,
+    seq: [&mut [Input]; 2],
+    states: [&mut [State]; 2],
+) -> Option<SequenceEval> {
+    if !(e.first_step_violation <= SET_TOL
+        && e.inequality_violation <= tol
+        && e.max_violation > tol)
+    {
+        return None;
+    }
+    let [u, trial_u] = seq;
+    let [x, trial_x] = states;
+    for correct in [Ocp::correct_terminal, Ocp::correct_terminal_truncated] {
+        trial_u.copy_from_slice(u);
+        if !correct(ocp, xs, trial_u, trial_x, TERMINAL_CORRECTIONS) {
+            continue;
+        }
+        let r = ocp.rollout_eval(xs, trial_u, trial_x);
+        if admissible_continuation(&r, tol) {
+            u.copy_from_slice(trial_u);
+            x.copy_from_slice(trial_x);
+            return Some(r);
+        }
+    }
+    None
 }
 
 /// A warm step that is not nominal (a measured state that is not the predicted one) adds the

@@ -4,7 +4,7 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use tmpc::{Controller, ControllerSettings, OcpSpec, State};
+use tmpc::{Controller, ControllerSettings, OcpSpec, SqpStatus, State, StepPath, Workspace};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
@@ -34,6 +34,7 @@ fn warm_steps_do_not_allocate() {
     warm_step_along_a_wall_does_not_allocate();
     warm_parked_step_at_a_corner_does_not_allocate();
     warm_inertia_corrected_steps_do_not_allocate();
+    warm_capped_steps_do_not_allocate();
 }
 
 fn warm_nominal_step_does_not_allocate() {
@@ -204,4 +205,83 @@ fn warm_inertia_corrected_steps_do_not_allocate() {
         "allocations per warm step {counted:?}"
     );
     assert!(converged >= 20, "{converged} of 27 warm SQPs converged");
+}
+
+/// Warm steps cut off by a small warm cap: the repaired iterate applied (Section VI loop, cap 2)
+/// and, on a hexagon wall under seeded offsets of 1e-5 with a cap of 3, the steps whose SQP
+/// resumes the iterate of a step that waited.
+fn warm_capped_steps_do_not_allocate() {
+    let capped = |cap| ControllerSettings {
+        state_tolerance: 1e-6,
+        warm_max_iterations: cap,
+        ..ControllerSettings::default()
+    };
+    let mut c = Controller::new(OcpSpec::paper(1), capped(2)).unwrap();
+    let mut x = State::new(-1.5, 1.5, 0.5 * std::f64::consts::PI);
+    let (mut counted, mut repaired) = (Vec::new(), 0);
+    for k in 0..40 {
+        let before = ALLOCS.load(Ordering::SeqCst);
+        let rep = c.step_report(&x).unwrap();
+        if k >= 3 {
+            counted.push(ALLOCS.load(Ordering::SeqCst) - before);
+            repaired += usize::from(
+                rep.path == StepPath::Sqp && rep.sqp.status == SqpStatus::IterationLimit,
+            );
+        }
+        x = c.ocp().model().f(&x, &rep.input);
+    }
+    assert!(
+        counted.iter().all(|&a| a == 0),
+        "allocations per capped warm step {counted:?}"
+    );
+    assert!(repaired >= 10, "{repaired} repaired iterates applied");
+
+    let v = [
+        (1.0689600673684894, -0.6683959334285742),
+        (1.109184006292647, 1.2531091961611367),
+        (0.043760046918015244, 1.5479443963549988),
+        (-1.2695218118969809, 0.46799117771763943),
+        (-1.5038778420703398, -0.5294866164328204),
+        (-0.5068429664953493, -1.6110875502300976),
+    ]
+    .map(|(x, y)| tmpc::nalgebra::Vector2::new(x, y));
+    let spec = OcpSpec {
+        workspace: Workspace::polygon(&v).unwrap(),
+        target: State::new(v[1][0], v[1][1], 1.300822088043813),
+        ..OcpSpec::paper(3)
+    };
+    let mut c = Controller::new(spec, capped(3)).unwrap();
+    let ws = c.ocp().workspace().clone();
+    let mut x = State::new(1.0978616086418385, 0.7122361303407052, -1.5917268277271381);
+    let mut seed = 0x5eed_u64;
+    let mut offset = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2e-5
+    };
+    let (mut counted, mut resumed, mut waited) = (Vec::new(), 0, false);
+    for k in 0..60 {
+        let mut m = x + State::new(offset(), offset(), offset());
+        if ws.max_constraint(&m.xy()) > 0.0 {
+            let p = ws.nearest_point(&m.xy());
+            m = State::new(p[0], p[1], m[2]);
+        }
+        let before = ALLOCS.load(Ordering::SeqCst);
+        let rep = c.step_report(&m).unwrap();
+        if k >= 3 {
+            counted.push(ALLOCS.load(Ordering::SeqCst) - before);
+            resumed += usize::from(waited);
+        }
+        // this step's iterate is resumed by the next one
+        waited = rep.path == StepPath::Fallback
+            && rep.input.amax() == 0.0
+            && rep.sqp.status == SqpStatus::IterationLimit;
+        x = c.ocp().model().f(&x, &rep.input);
+    }
+    assert!(
+        counted.iter().all(|&a| a == 0),
+        "allocations per warm step on the wall {counted:?}"
+    );
+    assert!(resumed >= 3, "{resumed} resumed warm steps");
 }

@@ -64,6 +64,51 @@ fn one_sqp_iteration_still_gives_admissible_inputs_and_convergence() {
     }
 }
 
+/// A warm SQP cut off by a cap of two iterations stops at an iterate that misses x* by about
+/// the square of its last step (the terminal equality is linearized), above `accept_tolerance`:
+/// it fell back to the certified candidate at 84 and 64 of the 180 steps of the Section VI loops
+/// at N = 1 and 5. Repaired like the shifted candidate (Gauss-Newton on the four terminal
+/// inputs) and certified like any result, it is applied: 3 and 0 fallbacks, and (25) holds at
+/// every step as along the converged loops (without the repair it failed at step 3 at N = 1:
+/// with the paper's beta < q/r the shifted candidate alone does not guarantee it).
+#[test]
+fn a_warm_sqp_cut_off_by_its_cap_applies_its_repaired_iterate() {
+    for n in [1usize, 5] {
+        let settings = ControllerSettings {
+            warm_max_iterations: 2,
+            ..Default::default()
+        };
+        let mut c = Controller::new(OcpSpec::paper(n), settings).unwrap();
+        let mut fallbacks = 0;
+        let mut unconverged = 0;
+        for x0 in paper_starts() {
+            let cl = check_loop(&mut c, &x0, 60, 1e-3);
+            for (k, m) in cl.decrease_margins.iter().enumerate() {
+                assert!(
+                    *m >= -1e-9 * cl.values[k].max(1.0),
+                    "N={n} x0={x0:?}: (25) fails at k={k}: margin {m}"
+                );
+            }
+            fallbacks += cl.fallbacks();
+            // the same loop step by step: applied results of capped runs
+            c.reset();
+            let mut x = x0;
+            for _ in 0..60 {
+                let rep = c.step_report(&x).unwrap();
+                unconverged += usize::from(
+                    rep.path == StepPath::Sqp && rep.sqp.status == tmpc::SqpStatus::IterationLimit,
+                );
+                x = c.ocp().model().f(&x, &rep.input);
+            }
+        }
+        assert!(fallbacks <= 6, "N={n}: {fallbacks} of 180 steps fell back");
+        assert!(
+            unconverged >= 60,
+            "N={n}: {unconverged} capped results applied"
+        );
+    }
+}
+
 #[test]
 fn tiny_time_budget_falls_back_and_converges() {
     let settings = ControllerSettings {

@@ -609,6 +609,47 @@ fn a_lateral_offset_at_an_acute_vertex_costs_a_turn() {
 /// all six end within 4e-3.
 #[test]
 fn a_robot_on_a_wall_under_offsets_of_1e_5_does_not_stand_still() {
+    let mut ctrl = hexagon_wall_controller(ControllerSettings {
+        state_tolerance: 1e-6,
+        ..ControllerSettings::default()
+    });
+    for seed in 36..42u64 {
+        let (still, _, err) = hexagon_wall_loop(&mut ctrl, seed);
+        assert!(
+            err <= 2e-2 && still <= 5,
+            "seed {seed}: {still} of 80 steps stood still, the robot ended {err:e} from x*"
+        );
+    }
+}
+
+/// The wall loops above with a warm cap of 3 SQP iterations (an SQP cut off as by a tight
+/// time budget): the candidate is a guess (24), which waits, at every step where the warm SQP
+/// does not finish, and every such SQP started again from the guess's shift, so the robot
+/// stood still for good: 79 of 80 steps in loops 55 … 58 here (56 of the 60 seeds 0 … 59),
+/// ending 1.92 from x* (also with the terminal repair of a capped iterate). Where the robot
+/// waits, the next step's SQP goes on from the iterate the last one stopped at (the same OCP up
+/// to the offset), so iterations add up: loops 54 … 59 stand still at most once farther than
+/// 0.1 from x* and end within 1.3e-2.
+#[test]
+fn a_robot_waiting_for_a_capped_warm_sqp_resumes_it() {
+    let mut ctrl = hexagon_wall_controller(ControllerSettings {
+        state_tolerance: 1e-6,
+        warm_max_iterations: 3,
+        ..ControllerSettings::default()
+    });
+    for seed in 54..60u64 {
+        let (_, still_far, err) = hexagon_wall_loop(&mut ctrl, seed);
+        assert!(
+            err <= 2e-2 && still_far <= 3,
+            "seed {seed}: {still_far} of 80 steps stood still farther than 0.1 from x*, the \
+             robot ended {err:e} from x*"
+        );
+    }
+}
+
+/// The controller of the hexagon-wall loops: the edges study's polygon p3 (seed 0), the target
+/// at its vertex 1 with the heading of the study's target t1, N = 3.
+fn hexagon_wall_controller(settings: ControllerSettings) -> Controller {
     let v = [
         (1.0689600673684894, -0.6683959334285742),
         (1.109184006292647, 1.2531091961611367),
@@ -623,35 +664,33 @@ fn a_robot_on_a_wall_under_offsets_of_1e_5_does_not_stand_still() {
         target: State::new(v[1][0], v[1][1], 1.300822088043813),
         ..OcpSpec::paper(3)
     };
-    let settings = ControllerSettings {
-        state_tolerance: 1e-6,
-        ..ControllerSettings::default()
-    };
-    let mut ctrl = Controller::new(spec, settings).unwrap();
+    Controller::new(spec, settings).unwrap()
+}
+
+/// One hexagon-wall loop of 80 steps from a start on the wall under seeded offsets of 1e-5
+/// (measurements outside C projected onto it): the steps standing still (zero input), those of
+/// them with the measured state farther than 0.1 from x*, and the final distance to x*.
+fn hexagon_wall_loop(ctrl: &mut Controller, seed: u64) -> (usize, usize, f64) {
     let target = *ctrl.ocp().target();
     let model = *ctrl.ocp().model();
     let ws = ctrl.ocp().workspace().clone();
-    for seed in 36..42u64 {
-        ctrl.reset();
-        let mut rng = Uniform(seed);
-        let mut x = State::new(1.0978616086418385, 0.7122361303407052, -1.5917268277271381);
-        let mut still = 0;
-        for _ in 0..80 {
-            let mut m = x + rng.offset(1e-5);
-            if ws.max_constraint(&m.xy()) > 0.0 {
-                let p = ws.nearest_point(&m.xy());
-                m = State::new(p[0], p[1], m[2]);
-            }
-            let rep = ctrl.step_report(&m).unwrap();
-            still += usize::from(rep.input.amax() == 0.0);
-            x = model.f(&x, &rep.input);
+    ctrl.reset();
+    let mut rng = Uniform(seed);
+    let mut x = State::new(1.0978616086418385, 0.7122361303407052, -1.5917268277271381);
+    let (mut still, mut still_far) = (0, 0);
+    for _ in 0..80 {
+        let mut m = x + rng.offset(1e-5);
+        if ws.max_constraint(&m.xy()) > 0.0 {
+            let p = ws.nearest_point(&m.xy());
+            m = State::new(p[0], p[1], m[2]);
         }
-        let mut d = x - target;
-        d[2] = (d[2] + PI).rem_euclid(2.0 * PI) - PI;
-        assert!(
-            d.amax() <= 2e-2 && still <= 5,
-            "seed {seed}: {still} of 80 steps stood still, the robot ended {:e} from x*",
-            d.amax()
-        );
+        let rep = ctrl.step_report(&m).unwrap();
+        let stands = rep.input.amax() == 0.0;
+        still += usize::from(stands);
+        still_far += usize::from(stands && (m - target).amax() > 0.1);
+        x = model.f(&x, &rep.input);
     }
+    let mut d = x - target;
+    d[2] = (d[2] + PI).rem_euclid(2.0 * PI) - PI;
+    (still, still_far, d.amax())
 }

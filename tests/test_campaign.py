@@ -676,3 +676,16 @@ def test_a_robot_on_a_wall_under_offsets_of_1e_5_drives_off() -> None:
     assert rec["completed"] and not rec["stuck"], rec["errors"]
     assert rec["fallbacks"] <= 5, rec["fallbacks"]
     assert rec["neighbourhood"] <= 5e-2, rec["neighbourhood"]
+
+
+def test_a_robot_waiting_beside_a_corner_under_offsets_of_1e_5_drives_on() -> None:
+    # the edges-study loop that stood still inside C for 29 steps (43 ... 71) and ended 2.42
+    # from x*: a warm SQP stopped at its cap 2e-6 short of converging (its iterate missed the
+    # terminal equality), the candidate was a guess (24), which waits, and every later SQP
+    # started again from the guess's shift (KKT 0.23 at the cap each time); where the robot
+    # waits, the SQP now goes on from the iterate it stopped at: 5 fallbacks, 1.1e-3 (the
+    # terminal repair of a capped iterate alone: 11 fallbacks, 1.0e-2)
+    rec = _replay_edge_loop("box_corner:ne:along_wall_b", 1, "disturbed_1e-05", 0)
+    assert rec["completed"] and not rec["stuck"], rec["errors"]
+    assert rec["fallbacks"] <= 8, rec["fallbacks"]
+    assert rec["neighbourhood"] <= 5e-3, rec["neighbourhood"]

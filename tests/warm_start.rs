@@ -271,9 +271,11 @@ fn noisy_steps_add_the_correction_only_while_it_is_smooth() {
 /// state noise, the l1 merit rejected good Newton steps (a cost almost flat along the lateral
 /// offset, the dynamics' curvature raising the infeasibility at second order) and the
 /// backtracked steps crept to the warm iteration cap, where the step applies the certified
-/// candidate or the unfinished iterate instead of the optimum. With full steps far fewer noisy steps end at the cap (2 / 1
-/// of 885 at N = 1 / 5, against 25 / 16 with the line search), and the noise-free closed loops
-/// keep their values. (Gaussian noise of sigma = 1e-3, the seeded
+/// candidate or the unfinished iterate instead of the optimum. With full steps few noisy steps
+/// end at the cap: 2 / 1 of 885 at N = 1 / 5, against 21 / 2 with the line search (25 / 9
+/// before a capped iterate was repaired and applied, which gives the line search's later steps
+/// better warm starts, so at N = 5 only the absolute bound discriminates), and the noise-free
+/// closed loops keep their values. (Gaussian noise of sigma = 1e-3, the seeded
 /// source of `examples/warm_step_stats.rs`, its five passes of the three loops.)
 #[test]
 fn full_warm_steps_keep_noisy_steps_off_the_iteration_cap() {
@@ -300,7 +302,7 @@ fn full_warm_steps_keep_noisy_steps_off_the_iteration_cap() {
         let (c_full, c_back) = (capped(true), capped(false));
         eprintln!("N={n}: capped {c_full} full, {c_back} backtracked");
         assert!(
-            c_back >= 5 && 5 * c_full <= c_back,
+            c_full <= 3 && c_full <= c_back && (n > 1 || (c_back >= 5 && 5 * c_full <= c_back)),
             "N={n}: {c_full} noisy steps at the iteration cap with full steps, {c_back} with the line search"
         );
         // noise-free: the same closed loops, values to 1e-9 max(V, 1) and states to

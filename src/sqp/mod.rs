@@ -169,7 +169,9 @@ pub struct SqpSettings {
     /// active-set updates, and at every interior-point iteration of a QP (Clarabel's
     /// termination callback): a step overruns it by at most one interior-point iteration or
     /// active-set solve, the line search of that SQP iteration (usually one or two merit
-    /// evaluations) and the rollouts of the candidates. Must be at least 1 ns.
+    /// evaluations), the rollouts of the candidates and the terminal repairs (of the shift
+    /// and of the cut-off iterate: at most twice `TERMINAL_CORRECTIONS` = 3 Gauss–Newton
+    /// steps with their rollouts each). Must be at least 1 ns.
     pub time_budget: Option<Duration>,
     /// Hessian approximation.
     pub hessian: HessianMode,
@@ -298,6 +300,12 @@ pub enum WarmMultipliers {
     /// Shifted, plus the correction the previous warm solve applied to its own shifted
     /// multipliers (the multiplier half of the controller's predicted warm start).
     Predicted,
+    /// Those of the previous solve as they are, for a solve that goes on from the previous
+    /// solve's iterate (pass its [`SqpSolver::inputs`] and [`SqpSolver::states`]; same OCP, same
+    /// stage indices): the merit parameter and the count of failed Hessian augmentations (which
+    /// triggers the inertia correction) carry over too, so a run cut off by its cap and resumed
+    /// is one run in two parts. The controller resumes so where the robot waits.
+    Kept,
 }
 
 /// Why the SQP stopped.
@@ -822,7 +830,10 @@ impl SqpSolver {
             solve_time: Duration::ZERO,
         };
         let exact = self.settings.hessian != HessianMode::GaussNewton;
-        self.augmentation_failures = 0;
+        // a resumed run goes on counting (see `WarmMultipliers::Kept`)
+        if !(warm_multipliers && multipliers == WarmMultipliers::Kept) {
+            self.augmentation_failures = 0;
+        }
         self.inertia_correction = warm_multipliers;
         self.stopped_as_duplicate = false;
         let mut faults = FaultCounter::new(self.settings.faults.qp_failure_period);
@@ -904,7 +915,10 @@ impl SqpSolver {
             }
             self.w.copy_from_slice(&self.w_trial);
         }
-        self.have_z_corr = warm_multipliers && report.status == SqpStatus::Converged;
+        // (a resumed run's change of its kept multipliers is no correction of shifted ones)
+        self.have_z_corr = warm_multipliers
+            && multipliers != WarmMultipliers::Kept
+            && report.status == SqpStatus::Converged;
         if self.have_z_corr {
             for i in 0..self.lay.rows() {
                 self.z_corr[i] = self.z[i] - self.z_shift[i];
@@ -937,7 +951,11 @@ impl SqpSolver {
     ) -> bool {
         let warm_multipliers = multipliers != WarmMultipliers::Zero && self.have_solved;
         if warm_multipliers {
-            self.shift_multipliers();
+            if multipliers == WarmMultipliers::Kept {
+                self.z_shift.copy_from_slice(&self.z);
+            } else {
+                self.shift_multipliers();
+            }
         }
         let m = self.lay.m;
         self.x0 = *x0;
@@ -966,7 +984,9 @@ impl SqpSolver {
         } else {
             self.z.iter_mut().for_each(|v| *v = 0.0);
         }
-        self.rho = 1.0;
+        if !(warm_multipliers && multipliers == WarmMultipliers::Kept) {
+            self.rho = 1.0;
+        }
         self.have_solved = true;
         warm_multipliers
     }

@@ -432,3 +432,54 @@ fn the_warm_full_qp_is_capped_and_the_cold_one_is_not() {
     let status = solver.qp.solver.as_ref().unwrap().solution.status;
     assert_eq!(status, SolverStatus::CallbackTerminated);
 }
+
+/// A warm run cut off by its cap and resumed from its iterate with [`WarmMultipliers::Kept`]
+/// goes on where it stopped: from the guesses of a cold solve, each run warm with the same
+/// (shifted) multipliers of one previous solve, as the controller's, the two parts together
+/// take about the iterations of one uncut run (at most one more) and reach its solution
+/// (resumed with the multipliers shifted by a stage, as the next sampling time's warm start
+/// shifts them, the first of these runs took 3 + 6 iterations against 7).
+#[test]
+fn a_run_resumed_with_its_multipliers_goes_on_where_it_stopped() {
+    let ocp = Ocp::new(OcpSpec::paper(5)).unwrap();
+    let ctrl = Controller::new(OcpSpec::paper(5), ControllerSettings::default()).unwrap();
+    let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+    let x0 = State::new(1.7945977885489754, -0.7526741919580582, -0.4817541292647971);
+    let guesses = ctrl.initial_guesses(&x0).unwrap();
+    let cap = solver.settings.max_iterations;
+    // the multipliers every run below starts from (shifted): those of a converged solve
+    let prior = solver.run(&x0, &guesses[0], None, cap, WarmMultipliers::Zero);
+    assert_eq!(prior.status, SqpStatus::Converged);
+    let z0 = solver.z.clone();
+    let mut checked = 0;
+    for g in &guesses {
+        solver.z.copy_from_slice(&z0);
+        let whole = solver.run(&x0, g, None, cap, WarmMultipliers::Shifted);
+        if whole.status != SqpStatus::Converged || whole.iterations < 4 {
+            continue;
+        }
+        let solution = solver.inputs().to_vec();
+        let cut = whole.iterations / 2;
+        solver.z.copy_from_slice(&z0);
+        let first = solver.run(&x0, g, None, cut, WarmMultipliers::Shifted);
+        assert_eq!(first.status, SqpStatus::IterationLimit);
+        let (u, s) = (solver.inputs().to_vec(), solver.states().to_vec());
+        let rest = solver.run(&x0, &u, Some(&s), cap, WarmMultipliers::Kept);
+        assert_eq!(rest.status, SqpStatus::Converged);
+        assert!(
+            first.iterations + rest.iterations <= whole.iterations + 1,
+            "{} + {} iterations against {}",
+            first.iterations,
+            rest.iterations,
+            whole.iterations
+        );
+        let diff = solver
+            .inputs()
+            .iter()
+            .zip(&solution)
+            .fold(0.0_f64, |m, (a, b)| m.max((a - b).amax()));
+        assert!(diff <= 1e-6, "resumed solution {diff:e} from the uncut one");
+        checked += 1;
+    }
+    assert!(checked >= 3, "{checked} runs long enough to cut");
+}

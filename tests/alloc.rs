@@ -4,7 +4,9 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use tmpc::{Controller, ControllerSettings, OcpSpec, SqpStatus, State, StepPath, Workspace};
+use tmpc::{Controller, ControllerSettings, OcpSpec, SqpStatus, State, StepPath};
+
+mod common;
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
@@ -236,23 +238,10 @@ fn warm_capped_steps_do_not_allocate() {
     );
     assert!(repaired >= 10, "{repaired} repaired iterates applied");
 
-    let v = [
-        (1.0689600673684894, -0.6683959334285742),
-        (1.109184006292647, 1.2531091961611367),
-        (0.043760046918015244, 1.5479443963549988),
-        (-1.2695218118969809, 0.46799117771763943),
-        (-1.5038778420703398, -0.5294866164328204),
-        (-0.5068429664953493, -1.6110875502300976),
-    ]
-    .map(|(x, y)| tmpc::nalgebra::Vector2::new(x, y));
-    let spec = OcpSpec {
-        workspace: Workspace::polygon(&v).unwrap(),
-        target: State::new(v[1][0], v[1][1], 1.300822088043813),
-        ..OcpSpec::paper(3)
-    };
+    let (spec, start) = common::hexagon_wall();
     let mut c = Controller::new(spec, capped(3)).unwrap();
     let ws = c.ocp().workspace().clone();
-    let mut x = State::new(1.0978616086418385, 0.7122361303407052, -1.5917268277271381);
+    let mut x = start;
     let mut seed = 0x5eed_u64;
     let mut offset = || {
         seed = seed

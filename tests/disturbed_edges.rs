@@ -22,6 +22,7 @@
 //! then the robot stops, as it must.
 
 use std::f64::consts::PI;
+mod common;
 use tmpc::{xi, Controller, ControllerSettings, OcpSpec, State, StepPath, Workspace};
 
 /// Membership tolerance of C, U, D for the driven step (the core's `SET_TOL`).
@@ -647,24 +648,9 @@ fn a_robot_waiting_for_a_capped_warm_sqp_resumes_it() {
     }
 }
 
-/// The controller of the hexagon-wall loops: the edges study's polygon p3 (seed 0), the target
-/// at its vertex 1 with the heading of the study's target t1, N = 3.
+/// The controller of the hexagon-wall loops (`common::hexagon_wall`).
 fn hexagon_wall_controller(settings: ControllerSettings) -> Controller {
-    let v = [
-        (1.0689600673684894, -0.6683959334285742),
-        (1.109184006292647, 1.2531091961611367),
-        (0.043760046918015244, 1.5479443963549988),
-        (-1.2695218118969809, 0.46799117771763943),
-        (-1.5038778420703398, -0.5294866164328204),
-        (-0.5068429664953493, -1.6110875502300976),
-    ]
-    .map(|(x, y)| nalgebra::Vector2::new(x, y));
-    let spec = OcpSpec {
-        workspace: Workspace::polygon(&v).unwrap(),
-        target: State::new(v[1][0], v[1][1], 1.300822088043813),
-        ..OcpSpec::paper(3)
-    };
-    Controller::new(spec, settings).unwrap()
+    Controller::new(common::hexagon_wall().0, settings).unwrap()
 }
 
 /// One hexagon-wall loop of 80 steps from a start on the wall under seeded offsets of 1e-5
@@ -676,7 +662,7 @@ fn hexagon_wall_loop(ctrl: &mut Controller, seed: u64) -> (usize, usize, f64) {
     let ws = ctrl.ocp().workspace().clone();
     ctrl.reset();
     let mut rng = Uniform(seed);
-    let mut x = State::new(1.0978616086418385, 0.7122361303407052, -1.5917268277271381);
+    let mut x = common::hexagon_wall().1;
     let (mut still, mut still_far) = (0, 0);
     for _ in 0..80 {
         let mut m = x + rng.offset(1e-5);

@@ -4,7 +4,7 @@
 
 use nalgebra::Vector2;
 use std::f64::consts::{FRAC_PI_2, PI};
-use tmpc::{State, Workspace};
+use tmpc::{OcpSpec, State, Workspace};
 
 /// The three initial states (26) of Section VI.
 pub fn paper_starts() -> [State; 3] {
@@ -61,4 +61,26 @@ pub fn normal_source(mut seed: u64) -> impl FnMut() -> f64 {
         let (a, b) = (next(), next());
         (-2.0 * a.ln()).sqrt() * (2.0 * PI * b).cos()
     }
+}
+
+/// The hexagon-wall setting of the edges study: its polygon `p3` (seed 0), the target at vertex
+/// 1 with the heading of the study's target `t1`, N = 3, and the start on a wall heading about
+/// pi away from the target.
+pub fn hexagon_wall() -> (OcpSpec, State) {
+    let v = [
+        (1.0689600673684894, -0.6683959334285742),
+        (1.109184006292647, 1.2531091961611367),
+        (0.043760046918015244, 1.5479443963549988),
+        (-1.2695218118969809, 0.46799117771763943),
+        (-1.5038778420703398, -0.5294866164328204),
+        (-0.5068429664953493, -1.6110875502300976),
+    ]
+    .map(|(x, y)| Vector2::new(x, y));
+    let spec = OcpSpec {
+        workspace: Workspace::polygon(&v).unwrap(),
+        target: State::new(v[1][0], v[1][1], 1.300822088043813),
+        ..OcpSpec::paper(3)
+    };
+    let start = State::new(1.0978616086418385, 0.7122361303407052, -1.5917268277271381);
+    (spec, start)
 }

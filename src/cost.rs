@@ -167,6 +167,16 @@ impl StageCost {
     /// (8): `l(x, u)`, or `l_phi(x, u)` for [`StageKind::Terminal`].
     pub fn value(&self, x: &State, u: &Input, kind: StageKind) -> f64 {
         let mut v = 0.0;
+        if *u == Input::zeros() {
+            // at rest xi(t, x, 0) = x at every node (bit for bit: every increment is a product
+            // with a zero input), so the same sum without the nodes' model evaluations
+            let e = x - self.target;
+            let c = (e.transpose() * self.q * e)[0];
+            for i in 0..QUADRATURE_NODES {
+                v += self.w_nodes[i] * c;
+            }
+            return v;
+        }
         for i in 0..QUADRATURE_NODES {
             let e = crate::model::xi(self.t_nodes[i], x, u) - self.target;
             v += self.w_nodes[i] * (e.transpose() * self.q * e)[0];

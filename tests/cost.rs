@@ -336,6 +336,29 @@ fn l_phi_adds_beta_dt_u_r_u() {
     assert_eq!(cost.l_phi(&target, &Input::zeros()), 0.0);
 }
 
+/// At rest (zero input, the shortcut of `StageCost::value` that skips the model at the
+/// quadrature nodes) the cost is `dt (x - x*)^T Q (x - x*)`, the integral of a constant, for
+/// both stage kinds, and it is the limit of the general path: an input of 1e-200 (the nodes'
+/// model evaluations) gives the same value to rounding, as do the derivative evaluation's.
+#[test]
+fn the_cost_at_rest_is_dt_times_the_weighted_offset() {
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    for i in 0..300 {
+        let Case { cost, x, .. } = random_case(&mut rng, i);
+        let e = x - cost.target();
+        let closed = cost.dt() * e.dot(&(cost.q() * e));
+        let tol = 1e-14 * closed.max(1e-300);
+        for kind in [StageKind::Regular, StageKind::Terminal] {
+            let rest = cost.value(&x, &Input::zeros(), kind);
+            assert!((rest - closed).abs() <= tol, "{rest} vs dt e'Qe = {closed}");
+            let near = cost.value(&x, &Input::new(1e-200, -1e-200), kind);
+            assert!((rest - near).abs() <= tol, "{rest} vs {near} at u = 1e-200");
+            let ev = cost.eval(&x, &Input::zeros(), kind, true).value;
+            assert!((rest - ev).abs() <= tol, "{rest} vs eval {ev}");
+        }
+    }
+}
+
 #[test]
 fn constructor_rejects_bad_arguments() {
     let (q, r, t) = (Matrix3::identity(), Matrix2::identity(), State::zeros());

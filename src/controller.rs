@@ -3,8 +3,8 @@
 
 use crate::error::{check_all_finite, Error, Result};
 use crate::maneuver::{
-    guess_24_unchecked, maneuvers, maneuvers_into, near_target_maneuvers, turn_in_place, Maneuver,
-    MAX_MANEUVERS, MAX_NEAR_TARGET,
+    guess_24_unchecked, maneuvers, maneuvers_into, near_target_maneuvers, prompt_guess_into,
+    turn_in_place, Maneuver, MAX_MANEUVERS, MAX_NEAR_TARGET,
 };
 use crate::model::{Input, State};
 use crate::ocp::{Ocp, OcpSpec, SequenceEval};
@@ -393,6 +393,23 @@ pub struct StepReport {
 ///   standing), now 1 (3.2e-2, hovering near x*). The test
 ///   (`tests/disturbed_edges.rs::a_robot_waiting_for_a_capped_warm_sqp_resumes_it`) runs seeds
 ///   54 … 59 at the cap of 3.
+/// * *A budget that leaves no QP step* (the SQP stops `TimeLimit` before its first step) leaves
+///   nothing to resume. There a fallback that would wait applies instead the cheapest
+///   admissible *prompt guess* cheaper than it: the waiting candidate's moves and every Lemma 2
+///   and near-target maneuver from the measured state, started at once, each move split into
+///   equal parts inside U while it lies in the first `N` steps (the same paths; not a part of
+///   Lemma 2; checked against every set like any candidate). Only there: where an SQP step
+///   was taken the waiting guess keeps its maneuver in the terminal steps, where the shift's
+///   terminal repair absorbs offsets and the resumed SQP goes on (competing at every step, the
+///   prompt guesses made hexagon-wall loops in the real-time mode at N = 5 end above 2e-2 in 49
+///   of 60 instead of 0); and never as the bound of the acceptance test. Hexagon-wall loops
+///   with a budget of 1 ns under offsets of 1e-5 (seeds 0 … 59, measured): before, every loop
+///   stood still, 4,632 of the 4,800 steps; now none stands still farther than 0.1 from x*, 47
+///   end within 2e-2 of x* and 11 stop 0.09 to 0.11 m short of the vertex target, driving
+///   along its wall (every fresh maneuver begins with a turn by the offset, and no candidate
+///   can correct a sideways miss there; an SQP step can). The test
+///   (`tests/disturbed_edges.rs::a_robot_whose_budget_leaves_no_qp_step_drives_on_its_candidates`)
+///   runs seeds 0 … 11.
 /// * Remark 3: a heading outside E is brought into E by a shift of `2 pi j` (the robot's pose is
 ///   the same); reported in [`StepReport::heading_shift`]. Can be turned off.
 ///
@@ -544,6 +561,8 @@ pub struct Controller {
     /// multipliers as they are) instead of starting again from the shifted guess.
     resume: bool,
     resume_u: Vec<Input>,
+    /// Scratch of the prompt guesses: the waiting candidate's moves.
+    moves_u: Vec<Input>,
     resume_x: Vec<State>,
     /// This step's SQP resumed (see `resume`): its result is no correction of a base.
     resumed: bool,
@@ -590,6 +609,7 @@ impl Controller {
             base_x: vec![State::zeros(); m + 1],
             resume: false,
             resume_u: vec![Input::zeros(); m],
+            moves_u: vec![Input::zeros(); m],
             resume_x: vec![State::zeros(); m + 1],
             resumed: false,
             last: None,
@@ -1247,7 +1267,6 @@ impl Controller {
         for mv in &ms {
             self.try_guess_24(xs, &mv.inputs, &mut best);
         }
-        self.maneuver_buf = ms;
         // parked beside x* by less than the terminal tolerance: the turn on the spot
         if (xs.xy() - self.ocp.target().xy()).amax() <= tol {
             turn_in_place(
@@ -1264,6 +1283,7 @@ impl Controller {
         for mv in &near[..count] {
             self.try_guess_24(xs, mv, &mut best);
         }
+        self.maneuver_buf = ms;
         if best.is_none() {
             found?;
         }
@@ -1274,6 +1294,73 @@ impl Controller {
                 xs[0], xs[1], xs[2]
             ))
         })
+    }
+
+    /// The cheapest admissible prompt guess from `xs` (`maneuver::prompt_guess_into`: the moves
+    /// of the waiting candidate in `cand_u` after its leading zero inputs, and every Lemma 2
+    /// and near-target maneuver from `xs`, started at once), into `cand_u`/`cand_x` if it is
+    /// cheaper than `bound`. For a fallback that would wait where no SQP step could be taken
+    /// (see `apply_warm`). At most `1 + MAX_MANEUVERS + MAX_NEAR_TARGET` rollouts, in reused
+    /// buffers.
+    fn prompt_candidate(&mut self, xs: &State, bound: f64) -> Option<SequenceEval> {
+        let mut best: Option<SequenceEval> = None;
+        // the candidate's own moves (a guess (24), or a shift of one that still waits)
+        let waits = self
+            .cand_u
+            .iter()
+            .take_while(|u| **u == Input::zeros())
+            .count();
+        let mut moves = std::mem::take(&mut self.moves_u);
+        let len = self.cand_u.len() - waits;
+        moves[..len].copy_from_slice(&self.cand_u[waits..]);
+        let mut ms = std::mem::take(&mut self.maneuver_buf);
+        // an error leaves no maneuver: the candidate's own moves only
+        let _ = maneuvers_into(
+            xs,
+            self.ocp.target(),
+            self.ocp.model().dt(),
+            self.ocp.turn_rate_set(),
+            self.ocp.workspace(),
+            &mut ms,
+        );
+        let mut near = [[Input::zeros(); 4]; MAX_NEAR_TARGET];
+        let count = near_target_maneuvers(xs, self.ocp.target(), self.ocp.model().dt(), &mut near);
+        if waits > 0 && len > 0 {
+            self.try_prompt(xs, &moves[..len], bound, &mut best);
+        }
+        for mv in ms
+            .iter()
+            .map(|mv| &mv.inputs[..])
+            .chain(near[..count].iter().map(|mv| &mv[..]))
+        {
+            self.try_prompt(xs, mv, bound, &mut best);
+        }
+        self.maneuver_buf = ms;
+        self.moves_u = moves;
+        best
+    }
+
+    /// The prompt guess of `moves` (`maneuver::prompt_guess_into`) becomes the candidate
+    /// (`cand_u`/`cand_x`, `best`) if it fits, is admissible and is cheaper than `best` and
+    /// `bound`.
+    fn try_prompt(
+        &mut self,
+        xs: &State,
+        moves: &[Input],
+        bound: f64,
+        best: &mut Option<SequenceEval>,
+    ) {
+        let n = self.ocp.horizon();
+        if !prompt_guess_into(moves, self.ocp.input_set(), n, &mut self.guess_u) {
+            return;
+        }
+        let e = self.ocp.rollout_eval(xs, &self.guess_u, &mut self.trial_x);
+        if admissible(&e, self.settings.accept_tolerance) && e.cost < best.map_or(bound, |b| b.cost)
+        {
+            *best = Some(e);
+            self.cand_u.copy_from_slice(&self.guess_u);
+            self.cand_x.copy_from_slice(&self.trial_x);
+        }
     }
 
     /// The guess (24) from `xs` with the terminal maneuver `terminal` (stay at `xs` for N steps,
@@ -1542,6 +1629,19 @@ impl Controller {
                 *c = s - offset - x;
             }
         }
+        // a fallback that waits (a guess (24)) where the budget left no time for a QP step:
+        // nothing to resume, and the same would happen at every step (a robot whose shift an
+        // offset carries over a wall stood still for good); the cheapest prompt guess instead
+        let mut applied = *cand;
+        if !use_sqp
+            && rep.status == SqpStatus::TimeLimit
+            && self.solver.steps() == 0
+            && self.cand_u[0] == Input::zeros()
+        {
+            if let Some(p) = self.prompt_candidate(xs, cand.cost) {
+                applied = p;
+            }
+        }
         let (path, value, viol) = if use_sqp {
             self.plan_u.copy_from_slice(&self.result_u);
             self.plan_x.copy_from_slice(&self.trial_x);
@@ -1549,7 +1649,7 @@ impl Controller {
         } else {
             self.plan_u.copy_from_slice(&self.cand_u);
             self.plan_x.copy_from_slice(&self.cand_x);
-            (StepPath::Fallback, cand.cost, cand.max_violation)
+            (StepPath::Fallback, applied.cost, applied.max_violation)
         };
         // the robot waits and the SQP was cut off (cap or time budget): the next step goes on
         // from its iterate (same OCP up to the measured offset), so that its iterations add up

@@ -25,7 +25,7 @@
 
 use crate::error::{check_positive, Error, Result};
 use crate::model::{check_state, Discretization, Input, State};
-use crate::sets::{aux_point_unchecked, HeadingSet, TurnRateSet, Workspace, SET_TOL};
+use crate::sets::{aux_point_unchecked, HeadingSet, InputSet, TurnRateSet, Workspace, SET_TOL};
 use nalgebra::Vector2;
 use std::f64::consts::PI;
 
@@ -344,6 +344,61 @@ pub(crate) fn turn_in_place(x_tilde: &State, target: &State, dt: f64, out: &mut 
     out.iter_mut().for_each(|u| *u = Input::new(0.0, omega));
 }
 
+/// The guess that does not wait: the moves of a waiting sequence (a guess (24) without its
+/// leading zero inputs: its Lemma 2 maneuver, or the rest of a shifted (24)) started at once,
+/// each move split into as many equal parts as the wheel-speed set U needs (`ceil` of its
+/// [`InputSet::load`]) while it lies in the first `horizon` steps, where (18) asks for
+/// `u ∈ U∩D`; a move that reaches step `N` leaves its rest to one terminal step (inputs there
+/// need D only), later moves take one step each, and zeros (rest at x*) fill `out`
+/// (`horizon + 4` steps). Returns false if the moves do not fit (they always do when at most
+/// four of them lie outside U and those come last, as in a guess (24) and its shifts: at most
+/// one move straddles step `N`).
+///
+/// `k` steps of `u / k` drive the same path as one step of `u` (the model (6) depends on
+/// `u dt` only), so the end state is the sequence's (`x*` up to rounding) and, a turn on the
+/// spot or a straight drive being cut into parts, every part's state and auxiliary point lie on
+/// the move's segment or at its point (in C and E by convexity). Not a part of Lemma 2 or
+/// Theorem 6: an extra candidate only (the caller rolls it out and checks it against every set,
+/// the terminal equality included), for a robot that the guess (24) would keep standing.
+pub(crate) fn prompt_guess_into(
+    moves: &[Input],
+    u_set: &InputSet,
+    horizon: usize,
+    out: &mut [Input],
+) -> bool {
+    debug_assert_eq!(out.len(), horizon + 4);
+    let mut slot = 0;
+    for u in moves {
+        if slot >= out.len() {
+            return false;
+        }
+        if slot >= horizon {
+            out[slot] = *u;
+            slot += 1;
+            continue;
+        }
+        // parts in U (a load of at most 1 each); a non-finite load gets one part, which the
+        // caller's check rejects
+        let load = u_set.load(u);
+        let parts = if load.is_finite() && load > 1.0 {
+            load.ceil() as usize
+        } else {
+            1
+        };
+        let part = *u / parts as f64;
+        let inside = parts.min(horizon - slot);
+        out[slot..slot + inside].fill(part);
+        slot += inside;
+        if inside < parts {
+            // the rest of this move in the first terminal step
+            out[slot] = *u * (1.0 - inside as f64 / parts as f64);
+            slot += 1;
+        }
+    }
+    out[slot..].fill(Input::zeros());
+    true
+}
+
 /// The set checks of (15) for one candidate.
 struct Checker<'a> {
     model: &'a Discretization,
@@ -560,6 +615,80 @@ mod tests {
         assert_eq!(
             near_target_maneuvers(&x, &target, 0.5, &mut out),
             MAX_NEAR_TARGET
+        );
+    }
+
+    /// The prompt guess against the closed form: every maneuver from random states, at
+    /// horizons 1 to 12, is split into turns and drives (never both) whose parts in the first
+    /// `N` steps lie in U, all in D, that start moving at once when the maneuver does, add up
+    /// step by step to the maneuver's inputs, and end (by hand and with the model (6)) where
+    /// the maneuver ends, at x*.
+    #[test]
+    fn a_prompt_guess_drives_its_maneuver_at_once_inside_u_to_the_same_end() {
+        let dt = 0.5;
+        let model = Discretization::new(dt).unwrap();
+        let robot = crate::model::Robot::new(0.1, 0.1, 5.0).unwrap();
+        let u_set = InputSet::new(&robot);
+        let d_set = TurnRateSet::new(0.75, dt).unwrap();
+        let c = Workspace::rectangle(-2.0, 2.0, -2.0, 2.0).unwrap();
+        let target = State::new(1.5, 1.5, 0.0);
+        let e_set = HeadingSet::new(target[2]).unwrap();
+        let mut seed = 11u64;
+        let mut uniform = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut split, mut straddled) = (0, 0);
+        for _ in 0..200 {
+            let x = State::new(
+                -1.9 + 3.8 * uniform(),
+                -1.9 + 3.8 * uniform(),
+                e_set.center() + (uniform() - 0.5) * 2.0 * PI,
+            );
+            for m in maneuvers(&x, &target, dt, &d_set, &c).unwrap() {
+                for horizon in [1, 2, 3, 5, 12] {
+                    let mut out = vec![Input::new(9.0, 9.0); horizon + 4];
+                    assert!(prompt_guess_into(&m.inputs, &u_set, horizon, &mut out));
+                    assert_eq!(out[0] == Input::zeros(), m.inputs[0] == Input::zeros());
+                    let (mut y, mut z) = (x, x);
+                    for (k, u) in out.iter().enumerate() {
+                        assert!(u[0] == 0.0 || u[1] == 0.0, "{u:?}");
+                        assert!(d_set.contains(u, 1e-12), "{u:?} not in D");
+                        if k < horizon {
+                            assert!(u_set.load(u) <= 1.0 + 1e-12, "{u:?} not in U");
+                        }
+                        y[0] += u[0] * dt * y[2].cos();
+                        y[1] += u[0] * dt * y[2].sin();
+                        y[2] += u[1] * dt;
+                        z = model.f(&z, u);
+                    }
+                    assert!((y - target).amax() <= 1e-12, "by hand {y:?}");
+                    assert!((z - target).amax() <= 1e-12, "model {z:?}");
+                    // the parts of each maneuver step, in order, sum to it
+                    let mut k = 0;
+                    for mu in &m.inputs {
+                        let (mut sum, first) = (Input::zeros(), k);
+                        loop {
+                            assert!(k < out.len(), "the parts of {mu:?} do not add up");
+                            sum += out[k];
+                            k += 1;
+                            if (sum - mu).amax() <= 1e-12 * mu.amax().max(1.0) {
+                                break;
+                            }
+                        }
+                        split += usize::from(k - first > 1);
+                        straddled += usize::from(k - first > 1 && first < horizon && k > horizon);
+                    }
+                    assert!(out[k..].iter().all(|u| *u == Input::zeros()));
+                }
+            }
+        }
+        // the sample needs both the split into parts and the rest carried to step N
+        assert!(
+            split > 100 && straddled > 10,
+            "split {split}, straddled {straddled}"
         );
     }
 }

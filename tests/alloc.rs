@@ -273,4 +273,32 @@ fn warm_capped_steps_do_not_allocate() {
         "allocations per warm step on the wall {counted:?}"
     );
     assert!(resumed >= 3, "{resumed} resumed warm steps");
+
+    // a budget that leaves no QP step: the prompt guesses of a fallback that would wait (a
+    // fallback whose value is below its candidate's cost)
+    let (spec, start) = common::hexagon_wall();
+    let mut settings = capped(10);
+    settings.sqp.time_budget = Some(std::time::Duration::from_nanos(1));
+    let mut c = Controller::new(spec, settings).unwrap();
+    let mut x = start;
+    let (mut counted, mut prompt) = (Vec::new(), 0);
+    for k in 0..60 {
+        let mut m = x + State::new(offset(), offset(), offset());
+        if ws.max_constraint(&m.xy()) > 0.0 {
+            let p = ws.nearest_point(&m.xy());
+            m = State::new(p[0], p[1], m[2]);
+        }
+        let before = ALLOCS.load(Ordering::SeqCst);
+        let rep = c.step_report(&m).unwrap();
+        if k >= 3 {
+            counted.push(ALLOCS.load(Ordering::SeqCst) - before);
+            prompt += usize::from(rep.path == StepPath::Fallback && rep.value < rep.candidate_cost);
+        }
+        x = c.ocp().model().f(&x, &rep.input);
+    }
+    assert!(
+        counted.iter().all(|&a| a == 0),
+        "allocations per warm step without a QP step {counted:?}"
+    );
+    assert!(prompt >= 5, "{prompt} prompt guesses applied");
 }

@@ -121,16 +121,30 @@ fn tiny_time_budget_falls_back_and_converges() {
     let mut c = Controller::new(OcpSpec::paper(5), settings).unwrap();
     // with no QP allowed, every warm step applies the certified candidate: as the fallback, or
     // as the SQP result when the candidate already satisfies the KKT test with the shifted
-    // multipliers of the previous step
+    // multipliers of the previous step; a candidate that waits (a guess (24) or its shift)
+    // gives way to a cheaper prompt guess, which moves
     let mut x = paper_starts()[2];
     let _ = c.step(&x).map(|u| x = c.ocp().model().f(&x, &u));
+    let mut prompt = 0;
     for _ in 0..40 {
         let rep = c.step_report(&x).unwrap();
         assert_eq!(rep.sqp.iterations, 0);
         assert!(rep.path == StepPath::Fallback || rep.sqp.status == tmpc::SqpStatus::Converged);
-        assert!((rep.value - rep.candidate_cost).abs() <= 1e-12 * rep.value.max(1.0));
+        let tol = 1e-12 * rep.value.max(1.0);
+        assert!(rep.value <= rep.candidate_cost + tol);
+        if rep.value < rep.candidate_cost - tol {
+            assert!(rep.path == StepPath::Fallback && rep.input != tmpc::Input::zeros());
+            prompt += 1;
+        }
+        // (before the prompt guess the robot stood still at the fifth step)
+        let far = (x - c.ocp().target()).amax() > 0.1;
+        assert!(
+            !far || rep.input != tmpc::Input::zeros(),
+            "stood still at {x:?}"
+        );
         x = c.ocp().model().f(&x, &rep.input);
     }
+    assert!(prompt >= 1, "{prompt} prompt guesses applied");
     let cl = check_loop(&mut c, &paper_starts()[2], 80, 1e-3);
     for (k, m) in cl.decrease_margins.iter().enumerate() {
         assert!(*m >= -1e-9 * cl.values[k].max(1.0), "k={k} margin {m}");

@@ -648,6 +648,39 @@ fn a_robot_waiting_for_a_capped_warm_sqp_resumes_it() {
     }
 }
 
+/// A time budget too small for any QP step (1 ns: every SQP stops before its first QP) leaves
+/// the certified candidate at every step. Where that candidate is a guess (24), which waits,
+/// the robot must not stand for good: the prompt guess (the same maneuvers started at once) is
+/// applied instead. Hexagon-wall loops under offsets of 1e-5: before, every one of seeds
+/// 0..12 stood still at 75 to 79 of its 80 steps and ended 0.42 to 1.7 from x* (0.54 m from the
+/// target position at seed 0); now none stands still farther than 0.1 from x*, every one ends
+/// within 0.12 m of the target position and 9 of 12 within 2e-2 of x* (at least 8 asserted;
+/// the other three stop 0.09 to 0.11 m short of the vertex target, driving along its wall: every
+/// fresh maneuver begins with a turn by the offset, and no candidate can correct a sideways
+/// miss there, see README, time budget).
+#[test]
+fn a_robot_whose_budget_leaves_no_qp_step_drives_on_its_candidates() {
+    let mut settings = ControllerSettings {
+        state_tolerance: 1e-6,
+        ..ControllerSettings::default()
+    };
+    settings.sqp.time_budget = Some(std::time::Duration::from_nanos(1));
+    let mut ctrl = hexagon_wall_controller(settings);
+    let p_star = ctrl.ocp().target().xy();
+    let mut arrived = 0;
+    for seed in 0..12u64 {
+        let (_, still_far, err, end) = hexagon_wall_loop_end(&mut ctrl, seed);
+        let miss = (end.xy() - p_star).norm();
+        assert!(
+            still_far == 0 && miss <= 0.12,
+            "seed {seed}: {still_far} of 80 steps stood still farther than 0.1 from x*, the \
+             robot ended {miss:e} from the target position"
+        );
+        arrived += usize::from(err <= 2e-2);
+    }
+    assert!(arrived >= 8, "{arrived} of 12 loops arrived within 2e-2");
+}
+
 /// The controller of the hexagon-wall loops (`common::hexagon_wall`).
 fn hexagon_wall_controller(settings: ControllerSettings) -> Controller {
     Controller::new(common::hexagon_wall().0, settings).unwrap()
@@ -657,6 +690,12 @@ fn hexagon_wall_controller(settings: ControllerSettings) -> Controller {
 /// (measurements outside C projected onto it): the steps standing still (zero input), those of
 /// them with the measured state farther than 0.1 from x*, and the final distance to x*.
 fn hexagon_wall_loop(ctrl: &mut Controller, seed: u64) -> (usize, usize, f64) {
+    let (still, still_far, err, _) = hexagon_wall_loop_end(ctrl, seed);
+    (still, still_far, err)
+}
+
+/// [`hexagon_wall_loop`] with the final state.
+fn hexagon_wall_loop_end(ctrl: &mut Controller, seed: u64) -> (usize, usize, f64, State) {
     let target = *ctrl.ocp().target();
     let model = *ctrl.ocp().model();
     let ws = ctrl.ocp().workspace().clone();
@@ -678,5 +717,5 @@ fn hexagon_wall_loop(ctrl: &mut Controller, seed: u64) -> (usize, usize, f64) {
     }
     let mut d = x - target;
     d[2] = (d[2] + PI).rem_euclid(2.0 * PI) - PI;
-    (still, still_far, d.amax())
+    (still, still_far, d.amax(), x)
 }

@@ -171,7 +171,9 @@ pub struct SqpSettings {
     /// active-set solve, the line search of that SQP iteration (usually one or two merit
     /// evaluations), the rollouts of the candidates and the terminal repairs (of the shift
     /// and of the cut-off iterate: at most twice `TERMINAL_CORRECTIONS` = 3 Gauss–Newton
-    /// steps with their rollouts each). Must be at least 1 ns.
+    /// steps with their rollouts each) and, where a waiting candidate is applied without any
+    /// SQP step, the prompt guesses (at most 19 rollouts, see [`crate::Controller`]). Must be
+    /// at least 1 ns.
     pub time_budget: Option<Duration>,
     /// Hessian approximation.
     pub hessian: HessianMode,
@@ -446,6 +448,9 @@ pub struct SqpSolver {
     known_radius: [f64; 2],
     /// Whether the last solve stopped near a known minimum.
     stopped_as_duplicate: bool,
+    /// Steps the last solve took (iterations whose QP was solved and whose line search ended;
+    /// a QP cut off by the time budget counts as an iteration, not as a step).
+    steps: usize,
 }
 
 /// Which QP gave the step.
@@ -605,6 +610,7 @@ impl SqpSolver {
             known_minima: Vec::new(),
             known_radius: [0.0; 2],
             stopped_as_duplicate: false,
+            steps: 0,
             z_shift: vec![0.0; rows],
             have_solved: false,
             z_corr: vec![0.0; rows],
@@ -731,6 +737,11 @@ impl SqpSolver {
         self.stopped_as_duplicate
     }
 
+    /// Steps the last solve took: 0 if its iterate is its start.
+    pub(crate) fn steps(&self) -> usize {
+        self.steps
+    }
+
     /// Whether the current iterate's inputs lie within the radius of a known minimum.
     fn near_known_minimum(&self) -> bool {
         let m = self.lay.m;
@@ -836,6 +847,7 @@ impl SqpSolver {
         }
         self.inertia_correction = warm_multipliers;
         self.stopped_as_duplicate = false;
+        self.steps = 0;
         let mut faults = FaultCounter::new(self.settings.faults.qp_failure_period);
         let mut have_multipliers = warm_multipliers;
         let full_steps = self.full_warm_steps && warm_multipliers;
@@ -914,6 +926,7 @@ impl SqpSolver {
                 );
             }
             self.w.copy_from_slice(&self.w_trial);
+            self.steps += 1;
         }
         // (a resumed run's change of its kept multipliers is no correction of shifted ones)
         self.have_z_corr = warm_multipliers

@@ -271,7 +271,9 @@ pub const MAX_MULTISTART_STARTS: usize = 1000;
 pub enum StepPath {
     /// The SQP result (feasible and no more expensive than the candidate).
     Sqp,
-    /// The certified candidate (shifted sequence or guess (24)).
+    /// The certified candidate (shifted sequence or guess (24)) or, where the SQP took no step
+    /// and the candidate waits, a cheaper prompt guess (see [`Controller`]; then
+    /// [`StepReport::value`] is below [`StepReport::candidate_cost`]).
     Fallback,
     /// A cold multistart solve (first step, or after [`Controller::reset`]).
     Cold,
@@ -393,21 +395,26 @@ pub struct StepReport {
 ///   standing), now 1 (3.2e-2, hovering near x*). The test
 ///   (`tests/disturbed_edges.rs::a_robot_waiting_for_a_capped_warm_sqp_resumes_it`) runs seeds
 ///   54 … 59 at the cap of 3.
-/// * *A budget that leaves no QP step* (the SQP stops `TimeLimit` before its first step) leaves
-///   nothing to resume. There a fallback that would wait applies instead the cheapest
+/// * *A budget that leaves no QP step* (the SQP stops `TimeLimit` before its first step, or
+///   cuts its first QP) adds nothing to resume. There a fallback that would wait applies
+///   instead the cheapest
 ///   admissible *prompt guess* cheaper than it: the waiting candidate's moves and every Lemma 2
 ///   and near-target maneuver from the measured state, started at once, each move split into
 ///   equal parts inside U while it lies in the first `N` steps (the same paths; not a part of
-///   Lemma 2; checked against every set like any candidate). Only there: where an SQP step
+///   Lemma 2; checked against every set like any candidate; one rollout each, at most
+///   `1 + 12 + 6`). Only there: where an SQP step
 ///   was taken the waiting guess keeps its maneuver in the terminal steps, where the shift's
 ///   terminal repair absorbs offsets and the resumed SQP goes on (competing at every step, the
 ///   prompt guesses made hexagon-wall loops in the real-time mode at N = 5 end above 2e-2 in 49
 ///   of 60 instead of 0); and never as the bound of the acceptance test. Hexagon-wall loops
 ///   with a budget of 1 ns under offsets of 1e-5 (seeds 0 … 59, measured): before, every loop
 ///   stood still, 4,632 of the 4,800 steps; now none stands still farther than 0.1 from x*, 47
-///   end within 2e-2 of x* and 11 stop 0.09 to 0.11 m short of the vertex target, driving
-///   along its wall (every fresh maneuver begins with a turn by the offset, and no candidate
-///   can correct a sideways miss there; an SQP step can). The test
+///   end within 2e-2 of x* (2 more at 2.3e-2 and 2.7e-2, the heading) and 11 end 0.09 to 0.11 m
+///   short of the vertex target on its wall, turning on the spot by the offset at every step
+///   (every fresh maneuver begins with such a turn, and the shift of the last one misses x*
+///   sideways with its terminal steps at rest, beyond any repair; an SQP step can drive
+///   there). Whether a run under a mid-size budget takes a step depends on the machine's
+///   speed; a resumed run that takes none ends the resume this way (the robot moves). The test
 ///   (`tests/disturbed_edges.rs::a_robot_whose_budget_leaves_no_qp_step_drives_on_its_candidates`)
 ///   runs seeds 0 … 11.
 /// * Remark 3: a heading outside E is brought into E by a shift of `2 pi j` (the robot's pose is

@@ -349,10 +349,10 @@ pub(crate) fn turn_in_place(x_tilde: &State, target: &State, dt: f64, out: &mut 
 /// each move split into as many equal parts as the wheel-speed set U needs (`ceil` of its
 /// [`InputSet::load`]) while it lies in the first `horizon` steps, where (18) asks for
 /// `u ∈ U∩D`; a move that reaches step `N` leaves its rest to one terminal step (inputs there
-/// need D only), later moves take one step each, and zeros (rest at x*) fill `out`
-/// (`horizon + 4` steps). Returns false if the moves do not fit (they always do when at most
-/// four of them lie outside U and those come last, as in a guess (24) and its shifts: at most
-/// one move straddles step `N`).
+/// need D only), later moves take one step each, zero moves are dropped, and zeros (rest at
+/// x*) fill `out` (`horizon + 4` steps). Returns false if the moves do not fit (they always do
+/// when at most four of the nonzero moves lie outside U and those come last, as in a guess (24)
+/// and its shifts: at most one move straddles step `N`); `out` is then not a sequence to use.
 ///
 /// `k` steps of `u / k` drive the same path as one step of `u` (the model (6) depends on
 /// `u dt` only), so the end state is the sequence's (`x*` up to rounding) and, a turn on the
@@ -368,7 +368,7 @@ pub(crate) fn prompt_guess_into(
 ) -> bool {
     debug_assert_eq!(out.len(), horizon + 4);
     let mut slot = 0;
-    for u in moves {
+    for u in moves.iter().filter(|u| **u != Input::zeros()) {
         if slot >= out.len() {
             return false;
         }
@@ -690,5 +690,49 @@ mod tests {
             split > 100 && straddled > 10,
             "split {split}, straddled {straddled}"
         );
+
+        // the moves of a shifted guess (24) (a move outside U split by Theorem 6's alpha, zeros
+        // between and after) and of the near-target maneuvers: zero moves dropped, the robot
+        // moves at once, and the sequence ends where the moves end
+        let x = State::new(1.495, 1.497, 0.3);
+        let mut near = [[Input::zeros(); 4]; MAX_NEAR_TARGET];
+        let count = near_target_maneuvers(&x, &target, dt, &mut near);
+        assert!(count > 0);
+        let lemma2 = maneuvers(&x, &target, dt, &d_set, &c).unwrap();
+        for mv in near[..count].iter().chain(lemma2.iter().map(|m| &m.inputs)) {
+            let first = mv.iter().position(|u| *u != Input::zeros()).unwrap();
+            let big = mv[first] * 3.0;
+            let alpha = u_set.boundary_scaling(&big).unwrap();
+            let mut moves = vec![big * alpha, Input::zeros(), big * (1.0 - alpha)];
+            moves.extend_from_slice(&mv[first + 1..]);
+            moves.push(Input::zeros());
+            for horizon in [1, 3, 8] {
+                let mut out = vec![Input::new(9.0, 9.0); horizon + 4];
+                assert!(prompt_guess_into(&moves, &u_set, horizon, &mut out));
+                // zeros only at the end: the robot never waits before it arrives
+                let moving = out.iter().rposition(|u| *u != Input::zeros()).unwrap();
+                assert!(out[..=moving].iter().all(|u| *u != Input::zeros()), "{out:?}");
+                let (mut y, mut z) = (x, x);
+                for (k, u) in out.iter().enumerate() {
+                    assert!(u[0] == 0.0 || u[1] == 0.0, "{u:?}");
+                    if k < horizon {
+                        assert!(u_set.load(u) <= 1.0 + 1e-12, "{u:?} not in U");
+                    }
+                    y[0] += u[0] * dt * y[2].cos();
+                    y[1] += u[0] * dt * y[2].sin();
+                    y[2] += u[1] * dt;
+                }
+                for u in &moves {
+                    z = model.f(&z, u);
+                }
+                assert!((y - z).amax() <= 1e-12, "{y:?} vs the moves' end {z:?}");
+            }
+        }
+
+        // moves that cannot fit: six turns each three times outside U at N = 1 (a part in the
+        // one step of U, the rest of each in a terminal step: seven terminal steps needed)
+        let turn = Input::new(0.0, 3.0 * u_set.limit() / u_set.track_width());
+        let mut out = vec![Input::zeros(); 5];
+        assert!(!prompt_guess_into(&[turn; 6], &u_set, 1, &mut out));
     }
 }

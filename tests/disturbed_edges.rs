@@ -615,7 +615,7 @@ fn a_robot_on_a_wall_under_offsets_of_1e_5_does_not_stand_still() {
         ..ControllerSettings::default()
     });
     for seed in 36..42u64 {
-        let (still, _, err) = hexagon_wall_loop(&mut ctrl, seed);
+        let WallLoop { still, err, .. } = hexagon_wall_loop(&mut ctrl, seed);
         assert!(
             err <= 2e-2 && still <= 5,
             "seed {seed}: {still} of 80 steps stood still, the robot ended {err:e} from x*"
@@ -630,7 +630,7 @@ fn a_robot_on_a_wall_under_offsets_of_1e_5_does_not_stand_still() {
 /// ending 1.92 from x* (also with the terminal repair of a capped iterate). Where the robot
 /// waits, the next step's SQP goes on from the iterate the last one stopped at (the same OCP up
 /// to the offset), so iterations add up: loops 54 … 59 stand still at most once farther than
-/// 0.1 from x* and end within 1.3e-2.
+/// 0.1 from x* and end within 1.3e-2. No prompt guess is applied there (every SQP took steps).
 #[test]
 fn a_robot_waiting_for_a_capped_warm_sqp_resumes_it() {
     let mut ctrl = hexagon_wall_controller(ControllerSettings {
@@ -639,11 +639,21 @@ fn a_robot_waiting_for_a_capped_warm_sqp_resumes_it() {
         ..ControllerSettings::default()
     });
     for seed in 54..60u64 {
-        let (_, still_far, err) = hexagon_wall_loop(&mut ctrl, seed);
+        let WallLoop {
+            still_far,
+            err,
+            prompts,
+            ..
+        } = hexagon_wall_loop(&mut ctrl, seed);
         assert!(
             err <= 2e-2 && still_far <= 3,
             "seed {seed}: {still_far} of 80 steps stood still farther than 0.1 from x*, the \
              robot ended {err:e} from x*"
+        );
+        // every waiting fallback follows an SQP that took steps: no prompt guess
+        assert_eq!(
+            prompts, 0,
+            "seed {seed}: prompt guesses without a time budget"
         );
     }
 }
@@ -655,9 +665,10 @@ fn a_robot_waiting_for_a_capped_warm_sqp_resumes_it() {
 /// 0..12 stood still at 75 to 79 of its 80 steps and ended 0.42 to 1.7 from x* (0.54 m from the
 /// target position at seed 0); now none stands still farther than 0.1 from x*, every one ends
 /// within 0.12 m of the target position and 9 of 12 within 2e-2 of x* (at least 8 asserted;
-/// the other three stop 0.09 to 0.11 m short of the vertex target, driving along its wall: every
-/// fresh maneuver begins with a turn by the offset, and no candidate can correct a sideways
-/// miss there, see README, time budget).
+/// the other three end 0.09 to 0.11 m short of the vertex target on its wall, turning on the
+/// spot by the offset at every step: every fresh maneuver begins with such a turn, and no
+/// candidate can correct a sideways miss there, see README, Certified fallback). Without a
+/// budget no prompt guess is applied (the resume test below of the capped wall loops).
 #[test]
 fn a_robot_whose_budget_leaves_no_qp_step_drives_on_its_candidates() {
     let mut settings = ControllerSettings {
@@ -669,7 +680,14 @@ fn a_robot_whose_budget_leaves_no_qp_step_drives_on_its_candidates() {
     let p_star = ctrl.ocp().target().xy();
     let mut arrived = 0;
     for seed in 0..12u64 {
-        let (_, still_far, err, end) = hexagon_wall_loop_end(&mut ctrl, seed);
+        let WallLoop {
+            still_far,
+            err,
+            end,
+            prompts,
+            ..
+        } = hexagon_wall_loop(&mut ctrl, seed);
+        assert!(prompts > 0, "seed {seed}: no prompt guess applied");
         let miss = (end.xy() - p_star).norm();
         assert!(
             still_far == 0 && miss <= 0.12,
@@ -687,22 +705,21 @@ fn hexagon_wall_controller(settings: ControllerSettings) -> Controller {
 }
 
 /// One hexagon-wall loop of 80 steps from a start on the wall under seeded offsets of 1e-5
-/// (measurements outside C projected onto it): the steps standing still (zero input), those of
-/// them with the measured state farther than 0.1 from x*, and the final distance to x*.
-fn hexagon_wall_loop(ctrl: &mut Controller, seed: u64) -> (usize, usize, f64) {
-    let (still, still_far, err, _) = hexagon_wall_loop_end(ctrl, seed);
-    (still, still_far, err)
-}
-
-/// [`hexagon_wall_loop`] with the final state.
-fn hexagon_wall_loop_end(ctrl: &mut Controller, seed: u64) -> (usize, usize, f64, State) {
+/// (measurements outside C projected onto it).
+fn hexagon_wall_loop(ctrl: &mut Controller, seed: u64) -> WallLoop {
     let target = *ctrl.ocp().target();
     let model = *ctrl.ocp().model();
     let ws = ctrl.ocp().workspace().clone();
     ctrl.reset();
     let mut rng = Uniform(seed);
     let mut x = common::hexagon_wall().1;
-    let (mut still, mut still_far) = (0, 0);
+    let mut out = WallLoop {
+        still: 0,
+        still_far: 0,
+        err: 0.0,
+        end: x,
+        prompts: 0,
+    };
     for _ in 0..80 {
         let mut m = x + rng.offset(1e-5);
         if ws.max_constraint(&m.xy()) > 0.0 {
@@ -711,11 +728,29 @@ fn hexagon_wall_loop_end(ctrl: &mut Controller, seed: u64) -> (usize, usize, f64
         }
         let rep = ctrl.step_report(&m).unwrap();
         let stands = rep.input.amax() == 0.0;
-        still += usize::from(stands);
-        still_far += usize::from(stands && (m - target).amax() > 0.1);
+        out.still += usize::from(stands);
+        out.still_far += usize::from(stands && (m - target).amax() > 0.1);
+        out.prompts +=
+            usize::from(rep.path == StepPath::Fallback && rep.value < rep.candidate_cost);
         x = model.f(&x, &rep.input);
     }
     let mut d = x - target;
     d[2] = (d[2] + PI).rem_euclid(2.0 * PI) - PI;
-    (still, still_far, d.amax(), x)
+    out.err = d.amax();
+    out.end = x;
+    out
+}
+
+/// What a hexagon-wall loop did.
+struct WallLoop {
+    /// Steps standing still (zero input).
+    still: usize,
+    /// Of them, those with the measured state farther than 0.1 from x*.
+    still_far: usize,
+    /// Final distance to x* (max-norm, heading wrapped).
+    err: f64,
+    /// Final state.
+    end: State,
+    /// Fallback steps that applied a prompt guess (value below the candidate's cost).
+    prompts: usize,
 }

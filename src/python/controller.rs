@@ -438,7 +438,8 @@ impl PyController {
         self.settings.multistart_threads
     }
     /// Certified real-time mode: one QP per warm step, terminal-corrected, applied only when it
-    /// passes the acceptance test (else the certified candidate).
+    /// passes the acceptance test (else the certified candidate, or where no QP step was taken
+    /// and it waits, a cheaper prompt guess).
     #[getter]
     fn real_time(&self) -> bool {
         self.settings.real_time

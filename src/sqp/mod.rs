@@ -172,8 +172,8 @@ pub struct SqpSettings {
     /// evaluations), the rollouts of the candidates and the terminal repairs (of the shift
     /// and of the cut-off iterate: at most twice `TERMINAL_CORRECTIONS` = 3 Gauss–Newton
     /// steps with their rollouts each) and, where a waiting candidate is applied without any
-    /// SQP step, the prompt guesses (at most 19 rollouts, see [`crate::Controller`]). Must be
-    /// at least 1 ns.
+    /// SQP step, the prompt guesses (the maneuvers from the measured state and at most 19
+    /// rollouts, see [`crate::Controller`]). Must be at least 1 ns.
     pub time_budget: Option<Duration>,
     /// Hessian approximation.
     pub hessian: HessianMode,

@@ -711,7 +711,10 @@ mod tests {
                 assert!(prompt_guess_into(&moves, &u_set, horizon, &mut out));
                 // zeros only at the end: the robot never waits before it arrives
                 let moving = out.iter().rposition(|u| *u != Input::zeros()).unwrap();
-                assert!(out[..=moving].iter().all(|u| *u != Input::zeros()), "{out:?}");
+                assert!(
+                    out[..=moving].iter().all(|u| *u != Input::zeros()),
+                    "{out:?}"
+                );
                 let (mut y, mut z) = (x, x);
                 for (k, u) in out.iter().enumerate() {
                     assert!(u[0] == 0.0 || u[1] == 0.0, "{u:?}");

@@ -397,12 +397,11 @@ pub struct StepReport {
 ///   54 … 59 at the cap of 3.
 /// * *A budget that leaves no QP step* (the SQP stops `TimeLimit` before its first step, or
 ///   cuts its first QP) adds nothing to resume. There a fallback that would wait applies
-///   instead the cheapest
-///   admissible *prompt guess* cheaper than it: the waiting candidate's moves and every Lemma 2
-///   and near-target maneuver from the measured state, started at once, each move split into
-///   equal parts inside U while it lies in the first `N` steps (the same paths; not a part of
-///   Lemma 2; checked against every set like any candidate; one rollout each, at most
-///   `1 + 12 + 6`). Only there: where an SQP step
+///   instead the cheapest admissible *prompt guess* cheaper than it: the waiting candidate's
+///   moves and every Lemma 2 and near-target maneuver from the measured state, started at once,
+///   each move split into equal parts inside U while it lies in the first `N` steps (the same
+///   paths; not a part of Lemma 2; checked against every set like any candidate; one rollout
+///   each, at most `1 + 12 + 6`). Only there: where an SQP step
 ///   was taken the waiting guess keeps its maneuver in the terminal steps, where the shift's
 ///   terminal repair absorbs offsets and the resumed SQP goes on (competing at every step, the
 ///   prompt guesses made hexagon-wall loops in the real-time mode at N = 5 end above 2e-2 in 49

@@ -567,11 +567,11 @@ pub struct Controller {
     /// multipliers as they are) instead of starting again from the shifted guess.
     resume: bool,
     resume_u: Vec<Input>,
-    /// Scratch of the prompt guesses: the waiting candidate's moves.
-    moves_u: Vec<Input>,
     resume_x: Vec<State>,
     /// This step's SQP resumed (see `resume`): its result is no correction of a base.
     resumed: bool,
+    /// Scratch of the prompt guesses: the waiting candidate's moves.
+    moves_u: Vec<Input>,
     last: Option<StepReport>,
     /// End of the time budget of the current step or solve ([`SqpSettings::time_budget`]).
     deadline: Option<Instant>,
@@ -615,9 +615,9 @@ impl Controller {
             base_x: vec![State::zeros(); m + 1],
             resume: false,
             resume_u: vec![Input::zeros(); m],
-            moves_u: vec![Input::zeros(); m],
             resume_x: vec![State::zeros(); m + 1],
             resumed: false,
+            moves_u: vec![Input::zeros(); m],
             last: None,
             deadline: None,
             ocp,

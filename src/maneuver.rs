@@ -496,6 +496,16 @@ pub(crate) fn guess_24_unchecked(horizon: usize, m: &Maneuver) -> Vec<Input> {
 mod tests {
     use super::*;
 
+    /// A seeded uniform source on `[0, 1)` (a linear congruential generator).
+    fn uniform_source(mut seed: u64) -> impl FnMut() -> f64 {
+        move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
     /// Closed-form rollout of a maneuver of on-the-spot turns and straight drives (independent
     /// of the model of (6)): a turn adds `u2 dt` to the heading, a drive moves `u1 dt` along it.
     fn by_hand(x0: &State, inputs: &[Input; 4], dt: f64) -> State {
@@ -520,13 +530,7 @@ mod tests {
         let e = Vector2::new(target[2].cos(), target[2].sin());
         let lateral = Vector2::new(-e[1], e[0]);
         let mut out = [[Input::zeros(); 4]; MAX_NEAR_TARGET];
-        let mut seed = 7u64;
-        let mut uniform = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut uniform = uniform_source(7u64);
         for _ in 0..200 {
             let size = 10f64.powf(-8.0 + 6.0 * uniform());
             let p = Vector2::new(target[0], target[1])
@@ -633,13 +637,7 @@ mod tests {
         let c = Workspace::rectangle(-2.0, 2.0, -2.0, 2.0).unwrap();
         let target = State::new(1.5, 1.5, 0.0);
         let e_set = HeadingSet::new(target[2]).unwrap();
-        let mut seed = 11u64;
-        let mut uniform = || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut uniform = uniform_source(11u64);
         let (mut split, mut straddled) = (0, 0);
         for _ in 0..200 {
             let x = State::new(

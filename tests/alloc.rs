@@ -251,11 +251,7 @@ fn warm_capped_steps_do_not_allocate() {
     };
     let (mut counted, mut resumed, mut waited) = (Vec::new(), 0, false);
     for k in 0..60 {
-        let mut m = x + State::new(offset(), offset(), offset());
-        if ws.max_constraint(&m.xy()) > 0.0 {
-            let p = ws.nearest_point(&m.xy());
-            m = State::new(p[0], p[1], m[2]);
-        }
+        let m = common::onto_workspace(&ws, x + State::new(offset(), offset(), offset()));
         let before = ALLOCS.load(Ordering::SeqCst);
         let rep = c.step_report(&m).unwrap();
         if k >= 3 {
@@ -283,11 +279,7 @@ fn warm_capped_steps_do_not_allocate() {
     let mut x = start;
     let (mut counted, mut prompt) = (Vec::new(), 0);
     for k in 0..60 {
-        let mut m = x + State::new(offset(), offset(), offset());
-        if ws.max_constraint(&m.xy()) > 0.0 {
-            let p = ws.nearest_point(&m.xy());
-            m = State::new(p[0], p[1], m[2]);
-        }
+        let m = common::onto_workspace(&ws, x + State::new(offset(), offset(), offset()));
         let before = ALLOCS.load(Ordering::SeqCst);
         let rep = c.step_report(&m).unwrap();
         if k >= 3 {

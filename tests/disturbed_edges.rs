@@ -721,11 +721,7 @@ fn hexagon_wall_loop(ctrl: &mut Controller, seed: u64) -> WallLoop {
         prompts: 0,
     };
     for _ in 0..80 {
-        let mut m = x + rng.offset(1e-5);
-        if ws.max_constraint(&m.xy()) > 0.0 {
-            let p = ws.nearest_point(&m.xy());
-            m = State::new(p[0], p[1], m[2]);
-        }
+        let m = common::onto_workspace(&ws, x + rng.offset(1e-5));
         let rep = ctrl.step_report(&m).unwrap();
         let stands = rep.input.amax() == 0.0;
         out.still += usize::from(stands);

@@ -194,16 +194,23 @@ fn active_set_qp_rejects_a_wrong_active_set() {
     assert_eq!(rejected, plans.len());
 }
 
+/// A start of Section VI's setup (N = 5) with several local minima, its OCP, a solver and the
+/// multistart's initial guesses from it.
+fn multistart_start() -> (Ocp, SqpSolver, State, Vec<Vec<Input>>) {
+    let ocp = Ocp::new(OcpSpec::paper(5)).unwrap();
+    let ctrl = Controller::new(OcpSpec::paper(5), ControllerSettings::default()).unwrap();
+    let solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+    let x0 = State::new(1.7945977885489754, -0.7526741919580582, -0.4817541292647971);
+    let guesses = ctrl.initial_guesses(&x0).unwrap();
+    (ocp, solver, x0, guesses)
+}
+
 /// The multistart's duplicate test: a solve that would converge to a known minimum stops as
 /// soon as every input is within the radius of it (checked against the definition), earlier
 /// than without the test; a solve that converges elsewhere is not touched (same iterates).
 #[test]
 fn duplicate_stop_ends_runs_that_reach_a_known_minimum_only() {
-    let ocp = Ocp::new(OcpSpec::paper(5)).unwrap();
-    let ctrl = Controller::new(OcpSpec::paper(5), ControllerSettings::default()).unwrap();
-    let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
-    let x0 = State::new(1.7945977885489754, -0.7526741919580582, -0.4817541292647971);
-    let guesses = ctrl.initial_guesses(&x0).unwrap();
+    let (ocp, mut solver, x0, guesses) = multistart_start();
     // every guess solved to convergence without the test; the first minimum becomes known
     let cap = solver.settings.max_iterations;
     let mut runs = Vec::new();
@@ -441,11 +448,7 @@ fn the_warm_full_qp_is_capped_and_the_cold_one_is_not() {
 /// shifts them, the first of these runs took 3 + 6 iterations against 7).
 #[test]
 fn a_run_resumed_with_its_multipliers_goes_on_where_it_stopped() {
-    let ocp = Ocp::new(OcpSpec::paper(5)).unwrap();
-    let ctrl = Controller::new(OcpSpec::paper(5), ControllerSettings::default()).unwrap();
-    let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
-    let x0 = State::new(1.7945977885489754, -0.7526741919580582, -0.4817541292647971);
-    let guesses = ctrl.initial_guesses(&x0).unwrap();
+    let (_, mut solver, x0, guesses) = multistart_start();
     let cap = solver.settings.max_iterations;
     // the multipliers every run below starts from (shifted): those of a converged solve
     let prior = solver.run(&x0, &guesses[0], None, cap, WarmMultipliers::Zero);

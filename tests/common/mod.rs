@@ -63,6 +63,17 @@ pub fn normal_source(mut seed: u64) -> impl FnMut() -> f64 {
     }
 }
 
+/// The estimator's projection of the wall loops: a measurement whose position lies outside `ws`
+/// put onto its nearest point (heading kept); inside, as it is.
+pub fn onto_workspace(ws: &Workspace, m: State) -> State {
+    if ws.max_constraint(&m.xy()) > 0.0 {
+        let p = ws.nearest_point(&m.xy());
+        State::new(p[0], p[1], m[2])
+    } else {
+        m
+    }
+}
+
 /// The hexagon-wall setting of the edges study: its polygon `p3` (seed 0), the target at vertex
 /// 1 with the heading of the study's target `t1`, N = 3, and the start on a wall heading about
 /// pi away from the target.

@@ -3,10 +3,15 @@
 use super::SqpSolver;
 
 impl SqpSolver {
-    /// Largest violation of the constraints at the current evaluation.
+    /// Largest violation of the constraints at the current evaluation; infinite if a value is
+    /// NaN (`f64::max` would drop it: a NaN row, e.g. g of (12) outside its domain, must not
+    /// count as satisfied).
     pub(super) fn violation(&self) -> f64 {
         let mut v: f64 = 0.0;
         for (i, c) in self.cons.iter().enumerate() {
+            if c.is_nan() {
+                return f64::INFINITY;
+            }
             let e = if i < self.lay.n_eq {
                 c.abs()
             } else {
@@ -14,16 +19,17 @@ impl SqpSolver {
             };
             v = v.max(e);
         }
-        if v.is_nan() {
-            f64::INFINITY
-        } else {
-            v
-        }
+        v
     }
 
+    /// The l1 norm of the constraint violation `cons`; infinite if a value is NaN (as in
+    /// [`SqpSolver::violation`]).
     pub(super) fn l1_infeasibility(&self, cons: &[f64]) -> f64 {
         let mut s = 0.0;
         for (i, c) in cons.iter().enumerate() {
+            if c.is_nan() {
+                return f64::INFINITY;
+            }
             s += if i < self.lay.n_eq {
                 c.abs()
             } else {
@@ -34,8 +40,18 @@ impl SqpSolver {
     }
 
     /// Scaled KKT residual with the current multipliers: stationarity of the Lagrangian and
-    /// complementarity of the inequalities.
+    /// complementarity of the inequalities; infinite if the gradient, a constraint value or a
+    /// multiplier is NaN (the maxima below would drop it).
     pub(super) fn kkt_residual(&mut self) -> f64 {
+        if self
+            .grad
+            .iter()
+            .chain(&self.cons)
+            .chain(&self.z)
+            .any(|v| v.is_nan())
+        {
+            return f64::INFINITY;
+        }
         // r = ∇J + A^T z, using A from the stage derivatives (refresh the slots)
         self.fill_a_slots();
         self.w_trial.copy_from_slice(&self.grad);

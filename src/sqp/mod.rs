@@ -61,6 +61,7 @@ use self::qp::{
 use crate::cost::CostEval;
 use crate::model::{Input, State};
 use crate::ocp::Ocp;
+use crate::sets::aux_point_defined;
 use clarabel::solver::SolverStatus;
 use nalgebra::{Matrix2x5, Matrix3x5, Matrix5, Vector5};
 use std::time::{Duration, Instant};
@@ -451,6 +452,9 @@ pub struct SqpSolver {
     /// Steps the last solve took (iterations whose QP was solved and whose line search ended;
     /// a QP cut off by the time budget counts as an iteration, not as a step).
     steps: usize,
+    /// The cost at the iterate, if the line search's full step already evaluated it with
+    /// derivatives (see [`SqpSolver::full_step_evaluated`]): the next iteration's evaluation.
+    evaluated: Option<f64>,
 }
 
 /// Which QP gave the step.
@@ -611,6 +615,7 @@ impl SqpSolver {
             known_radius: [0.0; 2],
             stopped_as_duplicate: false,
             steps: 0,
+            evaluated: None,
             z_shift: vec![0.0; rows],
             have_solved: false,
             z_corr: vec![0.0; rows],
@@ -848,6 +853,7 @@ impl SqpSolver {
         self.inertia_correction = warm_multipliers;
         self.stopped_as_duplicate = false;
         self.steps = 0;
+        self.evaluated = None;
         let mut faults = FaultCounter::new(self.settings.faults.qp_failure_period);
         let mut have_multipliers = warm_multipliers;
         let full_steps = self.full_warm_steps && warm_multipliers;
@@ -862,7 +868,10 @@ impl SqpSolver {
             u32::MAX
         });
         loop {
-            let cost = self.evaluate(true, exact);
+            let cost = match self.evaluated.take() {
+                Some(cost) => cost,
+                None => self.evaluate(true, exact),
+            };
             let viol = self.violation();
             report.cost = cost;
             report.max_violation = viol;
@@ -1361,7 +1370,9 @@ impl SqpSolver {
     /// Armijo backtracking on the l1 merit function along `d` into `w_trial`; `rho` is first
     /// raised so that `d` is a descent direction where it can be. Returns the step length and
     /// the merit's directional derivative, or `None` if no step is accepted. With `full`, the
-    /// full step is taken wherever its merit is finite ([`SqpSolver::set_full_warm_steps`]).
+    /// full step is taken wherever its merit is finite ([`SqpSolver::set_full_warm_steps`]),
+    /// which [`SqpSolver::full_step_evaluated`] tests on the evaluation the next iteration
+    /// needs anyway.
     fn line_search(&mut self, cost: f64, full: bool) -> Option<(f64, f64)> {
         let n_vars = self.lay.n;
         // with D(phi) = g'd - rho (m0 - m1), rho >= g'd / (0.9 (m0 - m1)) gives D(phi) < 0
@@ -1384,21 +1395,49 @@ impl SqpSolver {
             for i in 0..n_vars {
                 self.w_trial[i] = self.w[i] + alpha * self.d[i];
             }
-            let phi = self.merit_at_trial();
             // with `full`, the full step is taken wherever its merit is finite
-            let full_step = full && alpha == 1.0;
-            if phi.is_finite()
-                && (full_step
-                    || phi
+            if full && alpha == 1.0 {
+                if self.full_step_evaluated() {
+                    return Some((alpha, dphi));
+                }
+            } else {
+                let phi = self.merit_at_trial();
+                if phi.is_finite()
+                    && phi
                         <= phi0
                             + self.settings.armijo * alpha * dphi.min(0.0)
-                            + MERIT_ROUNDOFF * (1.0 + phi0.abs()))
-            {
-                return Some((alpha, dphi));
+                            + MERIT_ROUNDOFF * (1.0 + phi0.abs())
+                {
+                    return Some((alpha, dphi));
+                }
             }
             alpha *= 0.5;
         }
         None
+    }
+
+    /// Whether the merit at the full step `w_trial` is finite, tested on the evaluation with
+    /// derivatives that the next iteration needs: if it is, that evaluation is kept
+    /// ([`SqpSolver::evaluated`], and the stage data, gradient and constraint values are
+    /// `w_trial`'s), so an accepted full step costs no evaluation of its own. The test is
+    /// [`SqpSolver::merit_at_trial`]'s: the cost and every constraint value finite, and the
+    /// auxiliary point g of (12) defined at every input (where it is not, the evaluation
+    /// without derivatives sets its rows to infinity; the one with derivatives does not look).
+    /// If the merit is not finite, the stage data are `w_trial`'s until the next evaluation
+    /// (the line search then only evaluates values at shorter steps).
+    fn full_step_evaluated(&mut self) -> bool {
+        let exact = self.settings.hessian != HessianMode::GaussNewton;
+        std::mem::swap(&mut self.w, &mut self.w_trial);
+        let cost = self.evaluate(true, exact);
+        let dt = self.ocp.model().dt();
+        let defined = (0..self.lay.m).all(|k| aux_point_defined(dt, &self.lay.input(&self.w, k)));
+        let phi = cost + self.rho * self.l1_infeasibility(&self.cons);
+        std::mem::swap(&mut self.w, &mut self.w_trial);
+        let finite = defined && phi.is_finite();
+        if finite {
+            self.evaluated = Some(cost);
+        }
+        finite
     }
 
     /// Copy the iterate into `inputs` / `states`.

@@ -486,3 +486,119 @@ fn a_run_resumed_with_its_multipliers_goes_on_where_it_stopped() {
     }
     assert!(checked >= 3, "{checked} runs long enough to cut");
 }
+
+/// The full step's test on the evaluation with derivatives (`full_step_evaluated`, which the
+/// next iteration then uses) decides as the merit at the trial point (`merit_at_trial`) does:
+/// at small steps from the iterates of the noisy Section VI loops, at steps that take one input
+/// out of the domain of g of (12) (`|dt u2 / 2| >= pi/2`, where only the evaluation without
+/// derivatives looks) and at steps with a NaN. A kept evaluation is, bit for bit, a fresh one
+/// at the new iterate (cost, gradient, constraint values, Jacobians, Hessians).
+#[test]
+fn a_full_step_is_tested_on_the_evaluation_the_next_iteration_uses() {
+    let n = 3;
+    let ocp = Ocp::new(OcpSpec::paper(n)).unwrap();
+    let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+    let dt = ocp.model().dt();
+    let vars = solver.lay.n;
+    let mut seed = 0x5eedu64;
+    let mut uniform = move || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut kept, mut rejected) = (0, [0usize; 3]);
+    for (i, (x0, u, s)) in loop_plans(n, 1e-2).iter().enumerate() {
+        solver.start_iterate(x0, u, Some(s), WarmMultipliers::Zero);
+        solver.rho = 10.0;
+        let kind = i % 3;
+        for j in 0..vars {
+            solver.w_trial[j] = solver.w[j] + 1e-3 * (uniform() - 0.5);
+        }
+        let k = (uniform() * solver.lay.m as f64) as usize;
+        match kind {
+            // a turn rate beyond the domain of g (only the evaluation of values checks it)
+            1 => solver.w_trial[solver.lay.u(k) + 1] = 1.01 * PI / dt,
+            2 => solver.w_trial[solver.lay.x(k + 1)] = f64::NAN,
+            _ => {}
+        }
+        let trial = solver.w_trial.clone();
+        let merit_finite = solver.merit_at_trial().is_finite();
+        solver.evaluated = None;
+        let finite = solver.full_step_evaluated();
+        assert_eq!(
+            finite, merit_finite,
+            "plan {i}, kind {kind}: the two tests of the full step disagree"
+        );
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(
+            bits(&solver.w_trial),
+            bits(&trial),
+            "the trial point is left as it was"
+        );
+        if !finite {
+            assert!(solver.evaluated.is_none());
+            rejected[kind] += 1;
+            continue;
+        }
+        kept += 1;
+        let cost = solver.evaluated.take().expect("a kept evaluation");
+        let (grad, cons, stages) = (
+            solver.grad.clone(),
+            solver.cons.clone(),
+            solver.stages.clone(),
+        );
+        let w = std::mem::replace(&mut solver.w, trial);
+        let fresh = solver.evaluate(true, true);
+        assert_eq!(cost.to_bits(), fresh.to_bits(), "plan {i}: cost");
+        assert_eq!(grad, solver.grad, "plan {i}: gradient");
+        assert_eq!(cons, solver.cons, "plan {i}: constraint values");
+        for (a, b) in stages.iter().zip(&solver.stages) {
+            assert_eq!(a.f_jac, b.f_jac);
+            assert_eq!(a.f_hess, b.f_hess);
+            assert_eq!(a.g_jac, b.g_jac);
+            assert_eq!(a.g_hess, b.g_hess);
+            assert_eq!(a.cost.grad, b.cost.grad);
+            assert_eq!(a.cost.hessian, b.cost.hessian);
+        }
+        solver.w = w;
+    }
+    // 80 of the 120 small steps are kept; every step out of the domain of g or with a NaN is not
+    assert!(kept >= 30, "{kept} full steps kept");
+    assert_eq!(
+        rejected[1], 40,
+        "steps out of the domain of g rejected: {rejected:?}"
+    );
+    assert_eq!(rejected[2], 40, "steps with a NaN rejected: {rejected:?}");
+}
+
+/// A NaN constraint value, gradient entry or multiplier never counts as satisfied: the
+/// violation, the l1 infeasibility and the KKT residual are infinite (`f64::max` alone drops a
+/// NaN, and a NaN row of an inequality read as `max(NaN, 0) = 0`).
+#[test]
+fn a_nan_in_the_evaluation_is_never_satisfied() {
+    let ocp = Ocp::new(OcpSpec::paper(1)).unwrap();
+    let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+    let (x0, u, s) = &loop_plans(1, 0.0)[3];
+    solver.start_iterate(x0, u, Some(s), WarmMultipliers::Zero);
+    solver.evaluate(true, true);
+    let rows = solver.lay.rows();
+    assert!(solver.violation().is_finite() && solver.kkt_residual().is_finite());
+    for r in [0, solver.lay.n_eq, rows - 1] {
+        let c = solver.cons[r];
+        solver.cons[r] = f64::NAN;
+        assert_eq!(solver.violation(), f64::INFINITY, "row {r}");
+        assert_eq!(
+            solver.l1_infeasibility(&solver.cons),
+            f64::INFINITY,
+            "row {r}"
+        );
+        assert_eq!(solver.kkt_residual(), f64::INFINITY, "row {r}");
+        solver.cons[r] = c;
+    }
+    solver.z[rows - 1] = f64::NAN;
+    assert_eq!(solver.kkt_residual(), f64::INFINITY, "a NaN multiplier");
+    solver.z[rows - 1] = 0.0;
+    solver.grad[0] = f64::NAN;
+    assert_eq!(solver.kkt_residual(), f64::INFINITY, "a NaN gradient entry");
+}

@@ -10,7 +10,11 @@
 //!   within 1e-9 m of C (`Workspace::max_constraint`);
 //! - with `beta >= q/r`, the value decrease (25) holds to 1e-9 relative (Theorem 6).
 //!
-//! The number of cases of each property is `TMPC_FUZZ_CASES` (default 64) divided by 2, as in
+//! The same in the certified real-time mode and under a time budget of 100 µs per step
+//! (`boundary_targets_in_the_real_time_mode_and_under_a_time_budget`).
+//!
+//! The number of cases of each property is `TMPC_FUZZ_CASES` (default 64) divided by 2 (by 4
+//! for the real-time and budget property), as in
 //! `tests/fuzz.rs`. A longer local run:
 //! `TMPC_FUZZ_CASES=2000 cargo test --release --test edges_fuzz`.
 //!
@@ -241,6 +245,27 @@ fn start_in(v: &[Vector2<f64>], target: &State, s: &StartSpec) -> State {
 /// Section VI (robot, dt, eta, Q, R) with workspace `c`, target `target` and horizon `n`;
 /// `theorem_beta`: beta = 1.01 q/r (Theorem 6), otherwise the paper's beta = 10 (below q/r).
 fn controller(c: Workspace, target: State, n: usize, theorem_beta: bool) -> Controller {
+    controller_in(c, target, n, theorem_beta, Mode::Converged)
+}
+
+/// How the warm steps are solved: converged (the default), the certified real-time mode (one QP
+/// per step), or the converged mode under a wall-time budget of 100 µs per step (on this
+/// machine class about one or two SQP iterations at N <= 3; the cold first step too is cut
+/// short and applies its best admissible sequence).
+#[derive(Debug, Clone, Copy)]
+enum Mode {
+    Converged,
+    RealTime,
+    Budget,
+}
+
+fn controller_in(
+    c: Workspace,
+    target: State,
+    n: usize,
+    theorem_beta: bool,
+    mode: Mode,
+) -> Controller {
     let base = OcpSpec::paper(n);
     let beta = if theorem_beta {
         let k = constants(&base.robot, &c, &target, &base.q, &base.r).expect("constants (21)");
@@ -254,7 +279,14 @@ fn controller(c: Workspace, target: State, n: usize, theorem_beta: bool) -> Cont
         beta,
         ..base
     };
-    Controller::new(spec, ControllerSettings::default()).expect("a valid controller")
+    let mut settings = ControllerSettings {
+        real_time: matches!(mode, Mode::RealTime),
+        ..ControllerSettings::default()
+    };
+    if matches!(mode, Mode::Budget) {
+        settings.sqp.time_budget = Some(std::time::Duration::from_micros(100));
+    }
+    Controller::new(spec, settings).expect("a valid controller")
 }
 
 /// Run `steps` steps of the closed loop from `x0` with our own loop, checking every step (see
@@ -374,6 +406,36 @@ proptest! {
         let r = closed_loop(&mut ctrl, x0, FUZZ_STEPS);
         prop_assert!(r.is_ok(), "vertices {:?}, target {:?}, x0 {:?}, N = {}, theorem beta {}: {}",
             v, target, x0, n, theorem_beta, r.unwrap_err());
+    }
+}
+
+proptest! {
+    #![proptest_config(config(4))]
+
+    /// The same guarantees in the certified real-time mode and under a time budget, which the
+    /// edges study does not run: targets on an edge or at a vertex of the box or of a random
+    /// polygon, the same starts. Every applied input is certified whatever the mode: inside U
+    /// and D, its path inside C, and (25) with beta >= q/r (every step of these loops is
+    /// nominal, so the certified candidate is the shift).
+    #[test]
+    fn boundary_targets_in_the_real_time_mode_and_under_a_time_budget(
+        v in polygon_strategy(),
+        on_box in any::<bool>(),
+        t in target_strategy(),
+        s in start_strategy(),
+        n in 1usize..=3,
+        theorem_beta in any::<bool>(),
+        real_time in any::<bool>(),
+    ) {
+        let v = if on_box { box_vertices() } else { v };
+        let c = Workspace::polygon(&v).expect("a valid convex polygon");
+        let target = target_on(&v, &t);
+        let x0 = start_in(&v, &target, &s);
+        let mode = if real_time { Mode::RealTime } else { Mode::Budget };
+        let mut ctrl = controller_in(c, target, n, theorem_beta, mode);
+        let r = closed_loop(&mut ctrl, x0, FUZZ_STEPS);
+        prop_assert!(r.is_ok(), "{:?}: vertices {:?}, target {:?}, x0 {:?}, N = {}, theorem beta {}: {}",
+            mode, v, target, x0, n, theorem_beta, r.unwrap_err());
     }
 }
 

@@ -4,8 +4,7 @@ use super::SqpSolver;
 
 impl SqpSolver {
     /// Largest violation of the constraints at the current evaluation; infinite if a value is
-    /// NaN (`f64::max` would drop it: a NaN row, e.g. g of (12) outside its domain, must not
-    /// count as satisfied).
+    /// NaN (`f64::max` would drop it, and a NaN row must not count as satisfied).
     pub(super) fn violation(&self) -> f64 {
         let mut v: f64 = 0.0;
         for (i, c) in self.cons.iter().enumerate() {
@@ -23,7 +22,11 @@ impl SqpSolver {
     }
 
     /// The l1 norm of the constraint violation `cons`; infinite if a value is NaN (as in
-    /// [`SqpSolver::violation`]).
+    /// [`SqpSolver::violation`]). The evaluation without derivatives sets g of (12) to
+    /// infinity outside its domain, which makes its rows NaN wherever a normal of C has a zero
+    /// or a negative component (`0 inf`, `inf - inf`): before this rule such a row read as
+    /// satisfied (`max(NaN, 0) = 0`), so the merit of a trial point outside the domain could be
+    /// finite.
     pub(super) fn l1_infeasibility(&self, cons: &[f64]) -> f64 {
         let mut s = 0.0;
         for (i, c) in cons.iter().enumerate() {

@@ -845,7 +845,7 @@ impl SqpSolver {
             cost: f64::INFINITY,
             solve_time: Duration::ZERO,
         };
-        let exact = self.settings.hessian != HessianMode::GaussNewton;
+        let exact = self.exact_hessian();
         // a resumed run goes on counting (see `WarmMultipliers::Kept`)
         if !(warm_multipliers && multipliers == WarmMultipliers::Kept) {
             self.augmentation_failures = 0;
@@ -949,6 +949,11 @@ impl SqpSolver {
         self.export_iterate();
         report.solve_time = start.elapsed();
         report
+    }
+
+    /// Whether the stage Hessians are exact (every [`HessianMode`] but Gauss–Newton).
+    fn exact_hessian(&self) -> bool {
+        self.settings.hessian != HessianMode::GaussNewton
     }
 
     /// Whether the QP step `d` is at the rounding level of the iterate, every variable on its
@@ -1422,11 +1427,13 @@ impl SqpSolver {
     /// `w_trial`'s), so an accepted full step costs no evaluation of its own. The test is
     /// [`SqpSolver::merit_at_trial`]'s: the cost and every constraint value finite, and the
     /// auxiliary point g of (12) defined at every input (where it is not, the evaluation
-    /// without derivatives sets its rows to infinity; the one with derivatives does not look).
-    /// If the merit is not finite, the stage data are `w_trial`'s until the next evaluation
-    /// (the line search then only evaluates values at shorter steps).
+    /// without derivatives sets its rows to infinity or NaN, which the merit counts as
+    /// infinite, see [`SqpSolver::l1_infeasibility`]; the one with derivatives does not look).
+    /// A QP step keeps every input in D, inside that domain, so only an inexact or elastic QP
+    /// step can leave it. If the merit is not finite, the stage data are `w_trial`'s until the
+    /// next evaluation (the line search then only evaluates values at shorter steps).
     fn full_step_evaluated(&mut self) -> bool {
-        let exact = self.settings.hessian != HessianMode::GaussNewton;
+        let exact = self.exact_hessian();
         std::mem::swap(&mut self.w, &mut self.w_trial);
         let cost = self.evaluate(true, exact);
         let dt = self.ocp.model().dt();

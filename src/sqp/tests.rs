@@ -563,7 +563,7 @@ fn a_full_step_is_tested_on_the_evaluation_the_next_iteration_uses() {
         }
         solver.w = w;
     }
-    // 80 of the 120 small steps are kept; every step out of the domain of g or with a NaN is not
+    // all 40 small steps are kept; every step out of the domain of g or with a NaN is not
     assert!(kept >= 30, "{kept} full steps kept");
     assert_eq!(
         rejected[1], 40,

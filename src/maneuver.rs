@@ -649,7 +649,9 @@ mod tests {
                 for horizon in [1, 2, 3, 5, 12] {
                     let mut out = vec![Input::new(9.0, 9.0); horizon + 4];
                     assert!(prompt_guess_into(&m.inputs, &u_set, horizon, &mut out));
-                    assert_eq!(out[0] == Input::zeros(), m.inputs[0] == Input::zeros());
+                    // zero moves are dropped: the robot waits only if the maneuver never moves
+                    let still = m.inputs.iter().all(|u| *u == Input::zeros());
+                    assert_eq!(out[0] == Input::zeros(), still);
                     let (mut y, mut z) = (x, x);
                     for (k, u) in out.iter().enumerate() {
                         assert!(u[0] == 0.0 || u[1] == 0.0, "{u:?}");
@@ -664,9 +666,9 @@ mod tests {
                     }
                     assert!((y - target).amax() <= 1e-12, "by hand {y:?}");
                     assert!((z - target).amax() <= 1e-12, "model {z:?}");
-                    // the parts of each maneuver step, in order, sum to it
+                    // the parts of each nonzero maneuver step, in order, sum to it
                     let mut k = 0;
-                    for mu in &m.inputs {
+                    for mu in m.inputs.iter().filter(|u| **u != Input::zeros()) {
                         let (mut sum, first) = (Input::zeros(), k);
                         loop {
                             assert!(k < out.len(), "the parts of {mu:?} do not add up");

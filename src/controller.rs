@@ -1262,14 +1262,8 @@ impl Controller {
         }
         // the maneuvers and each guess (24) in reused buffers: no allocation
         let mut ms = std::mem::take(&mut self.maneuver_buf);
-        let found = maneuvers_into(
-            xs,
-            self.ocp.target(),
-            self.ocp.model().dt(),
-            self.ocp.turn_rate_set(),
-            self.ocp.workspace(),
-            &mut ms,
-        );
+        let mut near = [[Input::zeros(); 4]; MAX_NEAR_TARGET];
+        let (found, count) = self.terminal_maneuvers(xs, &mut ms, &mut near);
         for mv in &ms {
             self.try_guess_24(xs, &mv.inputs, &mut best);
         }
@@ -1284,8 +1278,6 @@ impl Controller {
             self.try_sequence(xs, &mut best);
         }
         // near the target also the near-target maneuvers (cheaper than Lemma 2's there)
-        let mut near = [[Input::zeros(); 4]; MAX_NEAR_TARGET];
-        let count = near_target_maneuvers(xs, self.ocp.target(), self.ocp.model().dt(), &mut near);
         for mv in &near[..count] {
             self.try_guess_24(xs, mv, &mut best);
         }
@@ -1320,17 +1312,9 @@ impl Controller {
         let len = self.cand_u.len() - waits;
         moves[..len].copy_from_slice(&self.cand_u[waits..]);
         let mut ms = std::mem::take(&mut self.maneuver_buf);
-        // an error leaves no maneuver: the candidate's own moves only
-        let _ = maneuvers_into(
-            xs,
-            self.ocp.target(),
-            self.ocp.model().dt(),
-            self.ocp.turn_rate_set(),
-            self.ocp.workspace(),
-            &mut ms,
-        );
         let mut near = [[Input::zeros(); 4]; MAX_NEAR_TARGET];
-        let count = near_target_maneuvers(xs, self.ocp.target(), self.ocp.model().dt(), &mut near);
+        // an error leaves no Lemma 2 maneuver: the candidate's own moves and the near-target ones
+        let (_, count) = self.terminal_maneuvers(xs, &mut ms, &mut near);
         if waits > 0 && len > 0 {
             self.try_prompt(xs, &moves[..len], bound, &mut best);
         }
@@ -1344,6 +1328,27 @@ impl Controller {
         self.maneuver_buf = ms;
         self.moves_u = moves;
         best
+    }
+
+    /// The terminal maneuvers from `xs` that a warm step's candidates try: the Lemma 2
+    /// maneuvers into `ms` (with `maneuvers_into`'s result; on an error `ms` holds none) and
+    /// the near-target maneuvers into `near`, whose count is returned.
+    fn terminal_maneuvers(
+        &self,
+        xs: &State,
+        ms: &mut Vec<Maneuver>,
+        near: &mut [[Input; 4]; MAX_NEAR_TARGET],
+    ) -> (Result<()>, usize) {
+        let (target, dt) = (self.ocp.target(), self.ocp.model().dt());
+        let found = maneuvers_into(
+            xs,
+            target,
+            dt,
+            self.ocp.turn_rate_set(),
+            self.ocp.workspace(),
+            ms,
+        );
+        (found, near_target_maneuvers(xs, target, dt, near))
     }
 
     /// The prompt guess of `moves` (`maneuver::prompt_guess_into`) becomes the candidate

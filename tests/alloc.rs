@@ -4,7 +4,7 @@
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};
-use tmpc::{Controller, ControllerSettings, OcpSpec, SqpStatus, State, StepPath};
+use tmpc::{Controller, ControllerSettings, OcpSpec, SqpStatus, State, StepPath, StepReport};
 
 mod common;
 
@@ -240,8 +240,6 @@ fn warm_capped_steps_do_not_allocate() {
 
     let (spec, start) = common::hexagon_wall();
     let mut c = Controller::new(spec, capped(3)).unwrap();
-    let ws = c.ocp().workspace().clone();
-    let mut x = start;
     let mut seed = 0x5eed_u64;
     let mut offset = || {
         seed = seed
@@ -249,21 +247,16 @@ fn warm_capped_steps_do_not_allocate() {
             .wrapping_add(1442695040888963407);
         ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 2e-5
     };
-    let (mut counted, mut resumed, mut waited) = (Vec::new(), 0, false);
-    for k in 0..60 {
-        let m = common::onto_workspace(&ws, x + State::new(offset(), offset(), offset()));
-        let before = ALLOCS.load(Ordering::SeqCst);
-        let rep = c.step_report(&m).unwrap();
+    let (mut resumed, mut waited) = (0, false);
+    let counted = wall_loop_allocations(&mut c, start, &mut offset, |k, rep| {
         if k >= 3 {
-            counted.push(ALLOCS.load(Ordering::SeqCst) - before);
             resumed += usize::from(waited);
         }
         // this step's iterate is resumed by the next one
         waited = rep.path == StepPath::Fallback
             && rep.input.amax() == 0.0
             && rep.sqp.status == SqpStatus::IterationLimit;
-        x = c.ocp().model().f(&x, &rep.input);
-    }
+    });
     assert!(
         counted.iter().all(|&a| a == 0),
         "allocations per warm step on the wall {counted:?}"
@@ -276,21 +269,40 @@ fn warm_capped_steps_do_not_allocate() {
     let mut settings = capped(10);
     settings.sqp.time_budget = Some(std::time::Duration::from_nanos(1));
     let mut c = Controller::new(spec, settings).unwrap();
+    let mut prompt = 0;
+    let counted = wall_loop_allocations(&mut c, start, &mut offset, |k, rep| {
+        if k >= 3 {
+            prompt += usize::from(rep.path == StepPath::Fallback && rep.value < rep.candidate_cost);
+        }
+    });
+    assert!(
+        counted.iter().all(|&a| a == 0),
+        "allocations per warm step without a QP step {counted:?}"
+    );
+    assert!(prompt >= 5, "{prompt} prompt guesses applied");
+}
+
+/// 60 steps of a loop from `start` whose measurements are offset by `offset()` in every
+/// component and moved onto C (`common::onto_workspace`, as an estimator would): the heap
+/// allocations of every step from the fourth on; `each(k, report)` sees every step's report.
+fn wall_loop_allocations(
+    c: &mut Controller,
+    start: State,
+    offset: &mut impl FnMut() -> f64,
+    mut each: impl FnMut(usize, &StepReport),
+) -> Vec<usize> {
+    let ws = c.ocp().workspace().clone();
     let mut x = start;
-    let (mut counted, mut prompt) = (Vec::new(), 0);
+    let mut counted = Vec::new();
     for k in 0..60 {
         let m = common::onto_workspace(&ws, x + State::new(offset(), offset(), offset()));
         let before = ALLOCS.load(Ordering::SeqCst);
         let rep = c.step_report(&m).unwrap();
         if k >= 3 {
             counted.push(ALLOCS.load(Ordering::SeqCst) - before);
-            prompt += usize::from(rep.path == StepPath::Fallback && rep.value < rep.candidate_cost);
         }
+        each(k, &rep);
         x = c.ocp().model().f(&x, &rep.input);
     }
-    assert!(
-        counted.iter().all(|&a| a == 0),
-        "allocations per warm step without a QP step {counted:?}"
-    );
-    assert!(prompt >= 5, "{prompt} prompt guesses applied");
+    counted
 }

@@ -32,6 +32,7 @@ fn main() -> Result<(), tmpc::Error> {
                 prediction: true,
                 full_steps: true,
                 budget: None,
+                near_target: true,
             };
             let (all, _) = run(cfg, f64::INFINITY)?;
             println!("{}", row(n, &all));

@@ -8,6 +8,8 @@
 //!
 //! `cargo run --release --example warm_step_stats -- 1 5` (horizons; default 1 and 5).
 //! `--no-prediction` starts every warm SQP from the plain shifted candidate instead.
+//! `--no-near-target` starts the steps near x* that are not nominal from the re-anchored shift
+//! too (`ControllerSettings::near_target_start = false`).
 //! `--line-search` backtracks in the warm SQP as the cold solves do
 //! (`ControllerSettings::warm_full_steps = false`).
 //! `--real-time` runs the certified real-time mode (one QP per warm step).
@@ -33,6 +35,8 @@ pub struct Config {
     pub full_steps: bool,
     /// `SqpSettings::time_budget` in microseconds.
     pub budget: Option<f64>,
+    /// `ControllerSettings::near_target_start`.
+    pub near_target: bool,
 }
 
 /// The statistics of the warm steps of one configuration.
@@ -95,6 +99,7 @@ pub fn run(cfg: Config, far: f64) -> Result<(Stats, Stats), tmpc::Error> {
         warm_start_prediction: cfg.prediction,
         warm_full_steps: cfg.full_steps,
         real_time: cfg.real_time,
+        near_target_start: cfg.near_target,
         ..ControllerSettings::default()
     };
     settings.sqp.time_budget = cfg
@@ -236,6 +241,7 @@ fn main() -> Result<(), tmpc::Error> {
     let prediction = !args.iter().any(|a| a == "--no-prediction");
     let real_time = args.iter().any(|a| a == "--real-time");
     let full_steps = !args.iter().any(|a| a == "--line-search");
+    let near_target = !args.iter().any(|a| a == "--no-near-target");
     let value = |flag: &str| {
         args.iter()
             .position(|a| a == flag)
@@ -257,8 +263,9 @@ fn main() -> Result<(), tmpc::Error> {
         horizons = vec![1, 5];
     }
     println!(
-        "warm_start_prediction = {prediction}, warm_full_steps = {full_steps}, real_time = \
-         {real_time}, noise sigma = {noise:e}, time budget = {}",
+        "warm_start_prediction = {prediction}, near_target_start = {near_target}, \
+         warm_full_steps = {full_steps}, real_time = {real_time}, noise sigma = {noise:e}, time \
+         budget = {}",
         budget.map_or("none".to_string(), |b| format!("{b} µs"))
     );
     println!("{HEADER}");
@@ -270,6 +277,7 @@ fn main() -> Result<(), tmpc::Error> {
             prediction,
             full_steps,
             budget,
+            near_target,
         };
         let (all, distant) = run(cfg, far.unwrap_or(f64::INFINITY))?;
         println!("{}", row(n, &all));

@@ -7,8 +7,9 @@ use crate::maneuver::{
     turn_in_place, Maneuver, MAX_MANEUVERS, MAX_NEAR_TARGET,
 };
 use crate::model::{Input, State};
+use crate::near_target::NearTarget;
 use crate::ocp::{Ocp, OcpSpec, SequenceEval};
-use crate::sets::SET_TOL;
+use crate::sets::{aux_point_defined, aux_point_unchecked, SET_TOL};
 use crate::sqp::{SqpReport, SqpSettings, SqpSolver, SqpStatus, WarmMultipliers, MAX_ITERATIONS};
 use crate::theory::{constants, Constants};
 use std::f64::consts::PI;
@@ -88,6 +89,20 @@ pub struct ControllerSettings {
     /// candidate and the acceptance test are the same. (A step whose SQP resumes the iterate
     /// of a step that waited, see [`Controller`], adds no correction.)
     pub warm_start_prediction: bool,
+    /// Near-target start (default true): a step that is not nominal, close to x*, starts the
+    /// SQP from the global minimum of the leading-order problem of OCP (18) at the measured
+    /// state, with multipliers fitted to it ([`WarmMultipliers::Estimated`]), instead of from
+    /// the re-anchored shift. Near x* the OCP is, up to relative terms of the order of the
+    /// squared offset, invariant under the dilation `(a, b, phi) -> (s a, s^2 b, s phi)` of the
+    /// offset along, across and in the target heading; under measurement noise of size
+    /// `sigma` a parked robot hovers at offsets `a, phi ~ sqrt(sigma)`, where every measured
+    /// state asks for a new maneuver and the shift of the previous one is no good start (4 to
+    /// 9 SQP iterations at `sigma = 1e-3`, 1 or 2 from the prediction). Applied where the
+    /// predicted plan's heading stays within [`NEAR_TARGET_HEADING`] of the target's and the
+    /// plan keeps every inequality of (18), the walls of C with a slack of at least the plan's
+    /// extent about x* (so not for a target on or beside a wall, where walls bind). Like the predicted warm start it changes only where
+    /// the SQP starts: the certified candidate and the acceptance test are the same.
+    pub near_target_start: bool,
     /// Full SQP steps in the converged warm step (default true): every QP step of a warm solve
     /// is taken in full, as a fixed-step SQP does (acados' default globalization), with the
     /// Armijo backtracking on the l1 merit only where the full step's merit is not finite; the
@@ -118,6 +133,7 @@ impl Default for ControllerSettings {
             multistart_swaps: true,
             multistart_threads: 1,
             warm_start_prediction: true,
+            near_target_start: true,
             warm_full_steps: true,
             real_time: false,
         }
@@ -261,6 +277,11 @@ pub const MAX_ACCEPT_TOLERANCE: f64 = 1e-6;
 /// Largest [`ControllerSettings::state_tolerance`] (m, rad): a measured state further outside
 /// X∩E is an error, not something to project.
 pub const MAX_STATE_TOLERANCE: f64 = 1e-3;
+
+/// Largest heading offset from the target (rad) along a plan of the near-target start
+/// ([`ControllerSettings::near_target_start`]): the leading order replaces `cos phi` by 1 and
+/// `sin phi` by `phi`, relative errors of `phi^2 / 2` and `phi^2 / 6` (4.5 % and 1.5 % here).
+pub const NEAR_TARGET_HEADING: f64 = 0.3;
 
 /// Largest [`ControllerSettings::multistart_perturbations`] and
 /// [`ControllerSettings::multistart_polish`] (each is one SQP solve of a cold step).
@@ -573,6 +594,8 @@ pub struct Controller {
     /// Scratch of the prompt guesses: the waiting candidate's moves.
     moves_u: Vec<Input>,
     last: Option<StepReport>,
+    /// The leading-order problem near x* (see [`ControllerSettings::near_target_start`]).
+    near: Option<NearTarget>,
     /// End of the time budget of the current step or solve ([`SqpSettings::time_budget`]).
     deadline: Option<Instant>,
 }
@@ -620,6 +643,7 @@ impl Controller {
             moves_u: vec![Input::zeros(); m],
             last: None,
             deadline: None,
+            near: NearTarget::new(&ocp),
             ocp,
         })
     }
@@ -1496,11 +1520,28 @@ impl Controller {
         // `CORRECTION_SMOOTHNESS`)
         self.resumed = self.resume;
         self.resume = false;
+        // the SQP starts from xs moved onto C if it lies outside (within SET_TOL: used as it
+        // is, see link 2), so that its OCP starts feasible; the result is certified from xs
+        let ws = self.ocp.workspace();
+        let mut start = *xs;
+        if ws.max_constraint(&xs.xy()) > 0.0 {
+            let p = ws.nearest_point(&xs.xy());
+            start[0] = p[0];
+            start[1] = p[1];
+        }
+        // close to x* a step that is not nominal starts from the leading-order prediction
+        let near = !nominal
+            && !self.resumed
+            && self.settings.near_target_start
+            && self.near_target_start(&start);
         let predict = !self.resumed
+            && !near
             && self.settings.warm_start_prediction
             && self.have_corr
             && (nominal || self.corr_smooth);
-        if self.resumed {
+        if near {
+            // guess_u, guess_x set by near_target_start
+        } else if self.resumed {
             self.guess_u.copy_from_slice(&self.resume_u);
             self.guess_x.copy_from_slice(&self.resume_x);
         } else {
@@ -1517,6 +1558,8 @@ impl Controller {
         }
         let multipliers = if self.resumed {
             WarmMultipliers::Kept
+        } else if near {
+            WarmMultipliers::Estimated
         } else if predict {
             WarmMultipliers::Predicted
         } else {
@@ -1529,15 +1572,6 @@ impl Controller {
         // certified); the real-time mode's one step keeps the line search
         self.solver
             .set_full_warm_steps(self.settings.warm_full_steps && !self.settings.real_time);
-        // the SQP starts from xs moved onto C if it lies outside (within SET_TOL: used as it
-        // is, see link 2), so that its OCP starts feasible; the result is certified from xs
-        let ws = self.ocp.workspace();
-        let mut start = *xs;
-        if ws.max_constraint(&xs.xy()) > 0.0 {
-            let p = ws.nearest_point(&xs.xy());
-            start[0] = p[0];
-            start[1] = p[1];
-        }
         self.sqp_start_offset = start - xs;
         let report = self
             .solver
@@ -1545,6 +1579,53 @@ impl Controller {
         self.solver.set_elastic_after_shortcut(true);
         self.solver.set_full_warm_steps(false);
         report
+    }
+
+    /// The leading-order prediction near x* as the warm start of a step that is not nominal
+    /// (into `guess_u`, with its rollout from `start` in `guess_x`; see
+    /// [`ControllerSettings::near_target_start`]): true if it applies, that is if the secular
+    /// equation was solved, the plan's heading stays within [`NEAR_TARGET_HEADING`] of the
+    /// target's and the plan keeps every inequality of (18), the walls of C with a slack of at
+    /// least the plan's extent about x* (the leading order knows no constraint).
+    fn near_target_start(&mut self, start: &State) -> bool {
+        let Some(near) = self.near.as_mut() else {
+            return false;
+        };
+        if (start[2] - self.ocp.target()[2]).abs() > NEAR_TARGET_HEADING
+            || near.predict(start, &mut self.guess_u).is_none()
+        {
+            return false;
+        }
+        let ocp = &self.ocp;
+        let dt = ocp.model().dt();
+        let mut phi = start[2] - ocp.target()[2];
+        for u in &self.guess_u {
+            phi += dt * u[1];
+            if phi.abs() > NEAR_TARGET_HEADING {
+                return false;
+            }
+        }
+        ocp.model()
+            .rollout_into(start, &self.guess_u, &mut self.guess_x);
+        // the plan's extent about x*: the walls must keep at least that much slack from every
+        // state and every g of (12) (a target on or near a wall has inequality rows active
+        // at the optimum, which the leading order knows nothing of)
+        let target = ocp.target().xy();
+        let extent = self
+            .guess_x
+            .iter()
+            .fold(0.0_f64, |m, x| m.max((x.xy() - target).amax()));
+        let ws = ocp.workspace();
+        (0..ocp.steps()).all(|k| {
+            let (x, u) = (&self.guess_x[k], &self.guess_u[k]);
+            let inputs_ok = ocp.turn_rate_set().violation(u) <= 0.0
+                && (k >= ocp.horizon() || ocp.input_set().violation(u) <= 0.0);
+            inputs_ok
+                && aux_point_defined(dt, u)
+                && ws.max_constraint(&aux_point_unchecked(dt, x, u)) <= -extent
+                && ws.max_constraint(&self.guess_x[k + 1].xy()) <= -extent
+                && ocp.heading_set().violation(&self.guess_x[k + 1]) <= 0.0
+        })
     }
 
     /// Apply the SQP result if it is admissible and cheaper than the candidate (or converged and

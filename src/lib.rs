@@ -54,6 +54,7 @@ mod maneuver;
 mod model;
 #[cfg(feature = "navigation")]
 mod navigation;
+mod near_target;
 mod ocp;
 mod sets;
 mod simulation;
@@ -68,6 +69,7 @@ pub use nalgebra;
 pub use controller::{
     Controller, ControllerSettings, Solution, StepPath, StepReport, MAX_ACCEPT_TOLERANCE,
     MAX_MULTISTART_STARTS, MAX_MULTISTART_THREADS, MAX_STATE_HEADING, MAX_STATE_TOLERANCE,
+    NEAR_TARGET_HEADING,
 };
 pub use cost::{CostEval, StageCost, StageKind};
 pub use error::{Error, Result};

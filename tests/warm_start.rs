@@ -279,8 +279,11 @@ fn noisy_steps_add_the_correction_only_while_it_is_smooth() {
 /// source of `examples/warm_step_stats.rs`, its five passes of the three loops.)
 #[test]
 fn full_warm_steps_keep_noisy_steps_off_the_iteration_cap() {
+    // the steps near x* from the re-anchored shift, where the line search crept to the cap (the
+    // near-target start, tested below, starts them elsewhere)
     let settings = |full: bool| ControllerSettings {
         warm_full_steps: full,
+        near_target_start: false,
         ..ControllerSettings::default()
     };
     for n in [1, 5] {
@@ -356,6 +359,87 @@ fn full_warm_steps_leave_the_cold_solve_and_the_real_time_mode_alone() {
             assert_eq!(xa, xb, "N={n}: real-time loops differ");
             assert_eq!(ra.value.to_bits(), rb.value.to_bits(), "N={n}");
             assert_eq!(ra.sqp.iterations, rb.sqp.iterations, "N={n}");
+        }
+    }
+}
+
+/// The near-target start (`ControllerSettings::near_target_start`): under Gaussian state noise
+/// of sigma = 1e-3 a parked robot hovers within about 0.06 of x*, where every measured state asks
+/// for a new maneuver; started from the leading-order prediction (with estimated multipliers)
+/// those steps need at most half the SQP iterations of the re-anchored shift, every step stays
+/// certified, and at equal measured states the values are equal to the solves' tolerance (the
+/// same local minima; the noisy loops part later, their sums of values agree to 1e-4). Off, it
+/// leaves the noise-free loops bit for bit (nominal steps never use it).
+#[test]
+fn the_near_target_start_halves_the_noisy_iterations_near_x_star() {
+    let settings = |near: bool| ControllerSettings {
+        near_target_start: near,
+        ..ControllerSettings::default()
+    };
+    for n in [1, 5] {
+        let run = |near: bool| {
+            let reports = gaussian_loops(n, settings(near), 1e-3);
+            let target = *Controller::new(OcpSpec::paper(n), settings(near))
+                .unwrap()
+                .ocp()
+                .target();
+            let near_steps: Vec<_> = reports
+                .iter()
+                .filter(|(k, x, _)| *k > 0 && (x - target).amax() < 0.1)
+                .collect();
+            for (_, _, r) in &reports {
+                assert!(
+                    r.max_violation <= 1e-7,
+                    "N={n}: applied violation {:e}",
+                    r.max_violation
+                );
+            }
+            let its = near_steps
+                .iter()
+                .map(|(_, _, r)| r.sqp.iterations)
+                .sum::<usize>() as f64
+                / near_steps.len() as f64;
+            let cost: f64 = reports.iter().map(|(_, _, r)| r.value).sum();
+            (near_steps.len(), its, cost, reports)
+        };
+        let ((k_on, on, c_on, r_on), (k_off, off, c_off, r_off)) = (run(true), run(false));
+        // at the same measured state the same value (the same local minimum): two converged
+        // solves agree to their KKT tolerance, absolute below V = 1 (values of 1e-2 near x*
+        // differ by up to 1.4e-8 here); the loops part where such a difference changes a
+        // later measured state by more than 1e-9
+        let (mut same, mut worst, mut parted) = (0, 0.0_f64, 0);
+        for ((_, xa, ra), (_, xb, rb)) in r_on.iter().zip(&r_off) {
+            if (xa - xb).amax() > 1e-9 {
+                parted += 1;
+            } else {
+                same += 1;
+                worst = worst.max((ra.value - rb.value).abs() / ra.value.max(1.0));
+            }
+        }
+        eprintln!("N={n}: {same} equal states (values {worst:.1e} apart), {parted} apart");
+        assert!(
+            same >= 300 && worst <= 5e-8,
+            "N={n}: values {worst:e} apart at equal states"
+        );
+        assert!(
+            k_on >= 200 && k_off >= 200,
+            "N={n}: {k_on}, {k_off} steps near x*"
+        );
+        assert!(
+            2.0 * on <= off,
+            "N={n}: {on:.2} iterations near x* against {off:.2}"
+        );
+        assert!(
+            (c_on - c_off).abs() <= 1e-4 * c_off,
+            "N={n}: sums of values {c_on} and {c_off}"
+        );
+        // noise-free: nominal steps only, the same loops bit for bit
+        let (a, b) = (
+            loops(n, settings(true), 0.0),
+            loops(n, settings(false), 0.0),
+        );
+        for ((xa, ra), (xb, rb)) in a.iter().zip(&b) {
+            assert!(xa == xb && ra.value == rb.value && ra.sqp.iterations == rb.sqp.iterations);
         }
     }
 }

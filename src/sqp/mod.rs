@@ -63,7 +63,7 @@ use crate::model::{Input, State};
 use crate::ocp::Ocp;
 use crate::sets::aux_point_defined;
 use clarabel::solver::SolverStatus;
-use nalgebra::{Matrix2x5, Matrix3x5, Matrix5, Vector5};
+use nalgebra::{Matrix2x5, Matrix3, Matrix3x5, Matrix5, Vector2, Vector3, Vector5};
 use std::time::{Duration, Instant};
 
 /// How the QP Hessian is formed.
@@ -101,6 +101,11 @@ pub const SCREEN_MARGIN: f64 = 1e-6;
 /// screened QPs ran to the full cap of 200 before the full QP (a 16 ms warm step at N = 5, 2.7
 /// ms with this cap, the same results).
 pub(crate) const SCREENED_MAX_ITERATIONS: u32 = 50;
+
+/// Smallest ratio of the extreme eigenvalues of the 3x3 normal equations of
+/// [`WarmMultipliers::Estimated`] (below it the fit of the terminal multipliers is left out: zero
+/// multipliers instead).
+const MULTIPLIER_FIT_CONDITION: f64 = 1e-12;
 
 /// Clarabel iteration cap of the full QP in a warm solve (one started from warm multipliers;
 /// at most [`SqpSettings::qp_max_iterations`]): a full QP not converged by then counts as
@@ -309,6 +314,11 @@ pub enum WarmMultipliers {
     /// triggers the inertia correction) carry over too, so a run cut off by its cap and resumed
     /// is one run in two parts. The controller resumes so where the robot waits.
     Kept,
+    /// Estimated at the initial point, for a start that is no shift of the previous solve (the
+    /// controller's near-target prediction): the dynamics multipliers that fit the stationarity
+    /// of the Lagrangian in the inputs best (least squares, the states' stationarity met
+    /// exactly), every inequality multiplier zero. Without a usable estimate, zero.
+    Estimated,
 }
 
 /// Why the SQP stopped.
@@ -793,6 +803,74 @@ impl SqpSolver {
         }
     }
 
+    /// [`WarmMultipliers::Estimated`] at the evaluated iterate: with `z_k` the multipliers of
+    /// the dynamics rows `f(x_k, u_k) - x_{k+1}`, the stationarity of the Lagrangian in
+    /// `x_1 ... x_{M-1}` is the backward recursion `z_{k-1} = ∇_{x_k} J + A_k' z_k`, so every
+    /// `z_k` is affine in `z_{M-1}`; `z_{M-1}` minimizes the residual of the stationarity in the
+    /// inputs, `sum_k |∇_{u_k} J + B_k' z_k|^2` (3x3 normal equations). The start and terminal
+    /// rows follow from the stationarity in `x_0` and `x_M`; inequality multipliers are zero.
+    /// False (and `z` zero) if the normal equations are singular to within
+    /// [`MULTIPLIER_FIT_CONDITION`] or anything is not finite.
+    fn estimate_multipliers(&mut self) -> bool {
+        let lay = &self.lay;
+        let m = lay.m;
+        let grad_x = |k: usize| {
+            let i = lay.x(k);
+            Vector3::new(self.grad[i], self.grad[i + 1], self.grad[i + 2])
+        };
+        let grad_u = |k: usize| {
+            let i = lay.u(k);
+            Vector2::new(self.grad[i], self.grad[i + 1])
+        };
+        // z_k = c_k + P_k z_{M-1}
+        let (mut c, mut p) = (Vector3::zeros(), Matrix3::identity());
+        let (mut normal, mut rhs) = (Matrix3::zeros(), Vector3::zeros());
+        for k in (0..m).rev() {
+            let jac = &self.stages[k].f_jac;
+            let a = jac.fixed_view::<3, 3>(0, 0);
+            let b = jac.fixed_view::<3, 2>(0, 3);
+            let bp = b.transpose() * p;
+            normal += bp.transpose() * bp;
+            rhs -= bp.transpose() * (grad_u(k) + b.transpose() * c);
+            if k >= 1 {
+                c = grad_x(k) + a.transpose() * c;
+                p = a.transpose() * p;
+            }
+        }
+        self.z.iter_mut().for_each(|v| *v = 0.0);
+        // at rest the lateral row is unobservable from the inputs (its coupling is of the order
+        // of the headings): no estimate from a nearly singular fit
+        let eig = normal.symmetric_eigenvalues();
+        let (lo, hi) = (eig.min(), eig.max());
+        if lo.is_nan() || hi.is_nan() || lo <= MULTIPLIER_FIT_CONDITION * hi {
+            return false;
+        }
+        let Some(last) = normal.cholesky().map(|ch| ch.solve(&rhs)) else {
+            return false;
+        };
+        let mut zk = last;
+        for k in (0..m).rev() {
+            let r = lay.dyn_row(k);
+            self.z[r..r + 3].copy_from_slice(zk.as_slice());
+            let a = self.stages[k].f_jac.fixed_view::<3, 3>(0, 0);
+            if k >= 1 {
+                zk = grad_x(k) + a.transpose() * zk;
+            } else {
+                // stationarity in x_0: its start rows
+                let z0 = -(grad_x(0) + a.transpose() * zk);
+                self.z[0..3].copy_from_slice(z0.as_slice());
+            }
+        }
+        let t = lay.terminal_row();
+        self.z[t..t + 3].copy_from_slice(last.as_slice());
+        if self.z.iter().all(|v| v.is_finite()) {
+            true
+        } else {
+            self.z.iter_mut().for_each(|v| *v = 0.0);
+            false
+        }
+    }
+
     /// [`SqpSolver::solve`] with an iteration cap that overrides
     /// [`SqpSettings::max_iterations`] for this call (if smaller), and the initial multipliers
     /// (for a warm start from a shifted sequence; without a previous solve they are zero). A
@@ -872,6 +950,13 @@ impl SqpSolver {
                 Some(cost) => cost,
                 None => self.evaluate(true, exact),
             };
+            if report.iterations == 0
+                && multipliers == WarmMultipliers::Estimated
+                && !self.estimate_multipliers()
+            {
+                // no estimate: the start's multipliers stay zero, as a cold start's
+                have_multipliers = false;
+            }
             let viol = self.violation();
             report.cost = cost;
             report.max_violation = viol;
@@ -939,7 +1024,10 @@ impl SqpSolver {
         }
         // (a resumed run's change of its kept multipliers is no correction of shifted ones)
         self.have_z_corr = warm_multipliers
-            && multipliers != WarmMultipliers::Kept
+            && !matches!(
+                multipliers,
+                WarmMultipliers::Kept | WarmMultipliers::Estimated
+            )
             && report.status == SqpStatus::Converged;
         if self.have_z_corr {
             for i in 0..self.lay.rows() {
@@ -976,8 +1064,10 @@ impl SqpSolver {
         states: Option<&[State]>,
         multipliers: WarmMultipliers,
     ) -> bool {
-        let warm_multipliers = multipliers != WarmMultipliers::Zero && self.have_solved;
-        if warm_multipliers {
+        let estimated = multipliers == WarmMultipliers::Estimated;
+        let warm_multipliers =
+            multipliers != WarmMultipliers::Zero && (self.have_solved || estimated);
+        if warm_multipliers && !estimated {
             if multipliers == WarmMultipliers::Kept {
                 self.z_shift.copy_from_slice(&self.z);
             } else {
@@ -1001,7 +1091,10 @@ impl SqpSolver {
         }
         let xm = self.lay.x(m);
         self.w[xm..xm + 3].copy_from_slice(self.ocp.target().as_slice());
-        if warm_multipliers {
+        if estimated {
+            // set by `estimate_multipliers` once the initial point is evaluated
+            self.z.iter_mut().for_each(|v| *v = 0.0);
+        } else if warm_multipliers {
             self.z.copy_from_slice(&self.z_shift);
             if self.have_z_corr && multipliers == WarmMultipliers::Predicted {
                 for (z, c) in self.z.iter_mut().zip(&self.z_corr) {

@@ -602,3 +602,72 @@ fn a_nan_in_the_evaluation_is_never_satisfied() {
     solver.grad[0] = f64::NAN;
     assert_eq!(solver.kkt_residual(), f64::INFINITY, "a NaN gradient entry");
 }
+
+/// [`WarmMultipliers::Estimated`] against the multipliers of converged solves (the QPs'
+/// interior-point solutions): at the plans of the Section VI loops and at cold optima near x*,
+/// wherever the inequality multipliers are all zero (no wheel-speed row binds), the
+/// least-squares estimate at the converged iterate is the solution's multipliers (plans at
+/// rest, whose fit is singular, give none).
+#[test]
+fn estimated_multipliers_are_those_of_a_converged_solve_without_active_rows() {
+    for n in [1, 5] {
+        let ocp = Ocp::new(OcpSpec::paper(n)).unwrap();
+        let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+        let n_eq = solver.lay.n_eq;
+        let (mut checked, mut large, mut singular) = (0, 0, 0);
+        // converged plans of the loops and cold optima at offsets a robot hovers at under noise
+        let mut ctrl = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+        let target = *ocp.target();
+        let mut plans = loop_plans(n, 0.0);
+        for i in 0..8 {
+            let s = 0.01 + 0.005 * i as f64;
+            let t = i as f64;
+            let x0 = target + State::new(s * t.cos(), 0.3 * s * s * (2.0 * t).sin(), s * t.sin());
+            let sol = ctrl.solve(&x0).unwrap();
+            plans.push((x0, sol.inputs, sol.states));
+        }
+        for (x0, u, x) in plans {
+            // a cold run from the optimum, then on from its iterate with its multipliers: its
+            // KKT test passes with the multipliers of a QP at the solution
+            solver.run(&x0, &u, Some(&x), 20, WarmMultipliers::Zero);
+            let (u, x) = (solver.inputs().to_vec(), solver.states().to_vec());
+            let r = solver.run(&x0, &u, Some(&x), 20, WarmMultipliers::Kept);
+            let zin = solver.z[n_eq..].iter().fold(0.0_f64, |m, z| m.max(z.abs()));
+            if r.status != SqpStatus::Converged || zin > 1e-12 {
+                continue;
+            }
+            let z = solver.z.clone();
+            let scale = z.iter().fold(1e-300_f64, |m, v| m.max(v.abs()));
+            let estimated = solver.estimate_multipliers();
+            assert!(solver.z[n_eq..].iter().all(|z| *z == 0.0));
+            if !estimated {
+                // a plan at rest: the fit is singular and the estimate zero
+                assert!(solver.z.iter().all(|z| *z == 0.0));
+                singular += 1;
+                continue;
+            }
+            let diff = z
+                .iter()
+                .zip(&solver.z)
+                .fold(0.0_f64, |m, (a, b)| m.max((a - b).abs()));
+            // the estimate meets the KKT conditions at the solution at least as well as the
+            // solve's own multipliers (which differ from it along the fit's ill-conditioned
+            // lateral direction, within the solve's tolerance)
+            let k_est = solver.kkt_residual();
+            solver.z.copy_from_slice(&z);
+            let k_ref = solver.kkt_residual();
+            assert!(
+                k_est <= k_ref + 1e-12 && diff <= 1e-2 * scale,
+                "N={n}: KKT residual {k_est:e} with the estimate, {k_ref:e} with the solve's \
+                 multipliers ({diff:e} apart, of size {scale:e})"
+            );
+            checked += 1;
+            large += usize::from(scale >= 1e-2);
+        }
+        eprintln!("N={n}: {checked} estimates checked ({large} above 1e-2), {singular} singular");
+        assert!(
+            checked >= 10 && large >= 3,
+            "N={n}: {checked} plans without active rows, {large} of multipliers above 1e-2"
+        );
+    }
+}

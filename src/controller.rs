@@ -89,7 +89,9 @@ pub struct ControllerSettings {
     /// candidate and the acceptance test are the same. (A step whose SQP resumes the iterate
     /// of a step that waited, see [`Controller`], adds no correction.)
     pub warm_start_prediction: bool,
-    /// Near-target start (default true): a step that is not nominal, close to x*, starts the
+    /// Near-target start (default true): a step that is not nominal, close to x* (there is no
+    /// distance test: closeness is what the heading bound and the walls' slack below imply),
+    /// starts the
     /// SQP from the global minimum of the leading-order problem of OCP (18) at the measured
     /// state, with multipliers fitted to it ([`WarmMultipliers::Estimated`]), instead of from
     /// the re-anchored shift. Near x* the OCP is, up to relative terms of the order of the

@@ -34,7 +34,7 @@ use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 const SECULAR_ITERATIONS: usize = 200;
 
 /// The secular equation counts as solved when `|psi|` is below this fraction of its terms'
-/// scale (`|b_0|` plus the magnitude of `Y`).
+/// scale (`|b_0|`, the constant part of `Y` and the magnitude of its other terms).
 const SECULAR_RELTOL: f64 = 1e-13;
 
 /// The leading-order problem of an OCP near its target, diagonalized.
@@ -206,25 +206,28 @@ impl NearTarget {
         )
     }
 
-    /// `psi(nu)` (the constraint's value at `u(nu)`) and its derivative; fills `wh`.
-    fn secular(&mut self, nu: f64, constant: f64) -> (f64, f64) {
-        let (mut psi, mut dpsi) = (constant, 0.0);
+    /// `psi(nu)` (the constraint's value at `u(nu)`), its derivative and the magnitude of its
+    /// terms (the sum of their absolute values); fills `wh`.
+    fn secular(&mut self, nu: f64, constant: f64) -> (f64, f64, f64) {
+        let (mut psi, mut dpsi, mut size) = (constant, 0.0, 0.0);
         for i in 0..self.mu.len() {
             let (g, c, mu) = (self.gh[i], self.ch[i], self.mu[i]);
             let den = 1.0 + nu * mu;
             let w = -(g + nu * c) / den;
             self.wh[i] = w;
             psi += 0.5 * mu * w * w + c * w;
+            size += (0.5 * mu * w * w).abs() + (c * w).abs();
             let num = c - mu * g;
             dpsi -= num * num / (den * den * den);
         }
-        (psi, dpsi)
+        (psi, dpsi, size)
     }
 
     /// The leading-order optimal inputs from `x` into `out` (`N + 4` of them). `None` when
-    /// `x` is the target or the secular equation has no root in the interval (the hard case of
-    /// the trust-region subproblem, whose solution is not unique: left to the SQP's usual
-    /// start).
+    /// `x` is the target, when the secular equation has no root in the interval (the hard case
+    /// of the trust-region subproblem, whose solution is not unique) or was not solved to
+    /// [`SECULAR_RELTOL`] within [`SECULAR_ITERATIONS`] steps, or when it is not finite: the
+    /// SQP then starts as it would without the prediction.
     pub(crate) fn predict(&mut self, x: &State, out: &mut [Input]) -> Option<()> {
         debug_assert_eq!(out.len(), self.m);
         let o = self.offset(x);
@@ -247,18 +250,18 @@ impl NearTarget {
         if !(lo.is_finite() && hi.is_finite()) {
             return None;
         }
-        let scale = constant.abs() + b0.abs();
-        if scale == 0.0 && p == Vector2::zeros() {
+        if b0 == 0.0 && p == Vector2::zeros() {
             return None;
         }
         // safeguarded Newton on the decreasing psi, bracketed in (lo, hi)
         let mut nu = 0.0;
         let mut solved = false;
         for _ in 0..SECULAR_ITERATIONS {
-            let (psi, dpsi) = self.secular(nu, constant);
+            let (psi, dpsi, size) = self.secular(nu, constant);
             if !psi.is_finite() {
                 return None;
             }
+            let scale = b0.abs() + constant.abs() + size;
             if psi.abs() <= SECULAR_RELTOL * scale.max(f64::MIN_POSITIVE) {
                 solved = true;
                 break;

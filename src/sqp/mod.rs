@@ -107,6 +107,9 @@ pub(crate) const SCREENED_MAX_ITERATIONS: u32 = 50;
 /// multipliers instead).
 const MULTIPLIER_FIT_CONDITION: f64 = 1e-12;
 
+/// Iteration cap of the 3x3 eigenvalue solve of that test (it converges in a few).
+const MULTIPLIER_FIT_EIGEN_ITERATIONS: usize = 50;
+
 /// Clarabel iteration cap of the full QP in a warm solve (one started from warm multipliers;
 /// at most [`SqpSettings::qp_max_iterations`]): a full QP not converged by then counts as
 /// failed and the elastic QP is solved instead. Near-infeasible linearizations run to any cap
@@ -840,8 +843,14 @@ impl SqpSolver {
         self.z.iter_mut().for_each(|v| *v = 0.0);
         // at rest the lateral row is unobservable from the inputs (its coupling is of the order
         // of the headings): no estimate from a nearly singular fit
-        let eig = normal.symmetric_eigenvalues();
-        let (lo, hi) = (eig.min(), eig.max());
+        if !(normal.iter().chain(rhs.iter()).all(|v| v.is_finite())) {
+            return false;
+        }
+        let Some(eig) = normal.try_symmetric_eigen(f64::EPSILON, MULTIPLIER_FIT_EIGEN_ITERATIONS)
+        else {
+            return false;
+        };
+        let (lo, hi) = (eig.eigenvalues.min(), eig.eigenvalues.max());
         if lo.is_nan() || hi.is_nan() || lo <= MULTIPLIER_FIT_CONDITION * hi {
             return false;
         }
@@ -954,7 +963,7 @@ impl SqpSolver {
                 && multipliers == WarmMultipliers::Estimated
                 && !self.estimate_multipliers()
             {
-                // no estimate: the start's multipliers stay zero, as a cold start's
+                // no estimate: the start's multipliers stay zero (the run stays a warm one)
                 have_multipliers = false;
             }
             let viol = self.violation();

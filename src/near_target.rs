@@ -19,7 +19,8 @@
 //! 1993). After the linear constraints are eliminated and `H` and `B` are diagonalized together
 //! (once, in [`NearTarget::new`]), `u(nu)` and the constraint are sums of scalar rational terms
 //! and `nu` is the root of a decreasing function on an interval, found by a safeguarded Newton
-//! iteration: a few microseconds per step, no allocation.
+//! iteration (or, in the hard case of a nearly pure lateral offset, an end of the interval with
+//! a maneuver along the extreme eigenvector): a few microseconds per step, no allocation.
 //!
 //! The SQP refines the prediction on the full OCP and the step is certified as every warm step is
 //! (the prediction only changes where the SQP starts).
@@ -32,6 +33,10 @@ use nalgebra::{DMatrix, DVector, Matrix2, Vector2};
 /// Most Newton or bisection steps of the secular equation (each halves the bracket at least
 /// when Newton is not taken: 200 bisections reach any f64 root).
 const SECULAR_ITERATIONS: usize = 200;
+
+/// `|1 + nu mu_i|` below which an eigenvalue counts as equal to the extreme one in the hard
+/// case ([`NearTarget::hard_case`]).
+const HARD_CASE_GAP: f64 = 1e-12;
 
 /// The secular equation counts as solved when `|psi|` is below this fraction of its terms'
 /// scale (`|b_0|`, the constant part of `Y` and the magnitude of its other terms).
@@ -223,11 +228,57 @@ impl NearTarget {
         (psi, dpsi, size)
     }
 
-    /// The leading-order optimal inputs from `x` into `out` (`N + 4` of them). `None` when
-    /// `x` is the target, when the secular equation has no root in the interval (the hard case
-    /// of the trust-region subproblem, whose solution is not unique) or was not solved to
-    /// [`SECULAR_RELTOL`] within [`SECULAR_ITERATIONS`] steps, or when it is not finite: the
-    /// SQP then starts as it would without the prediction.
+    /// The hard case of the trust-region subproblem (Moré 1993): the multiplier sits at an end
+    /// `nu_e` of the interval, where `1 + nu_e mu_e = 0` for an extreme eigenvalue `mu_e`; the
+    /// other components of `w_hat` follow from `nu_e`, the free component `e` solves the
+    /// constraint (a quadratic in it; of its two roots the one of lower cost). A pure lateral
+    /// offset is such a case (`g_hat = c_hat = 0`: a maneuver along the extreme eigenvector),
+    /// and a nearly pure one nearly (its root lies within rounding of the pole). False if the
+    /// constraint has no real root there. Fills `wh`.
+    fn hard_case(&mut self, nu_e: f64, constant: f64) -> bool {
+        let Some(e) = (0..self.mu.len()).min_by(|&i, &j| {
+            (1.0 + nu_e * self.mu[i])
+                .abs()
+                .total_cmp(&(1.0 + nu_e * self.mu[j]).abs())
+        }) else {
+            return false;
+        };
+        let mut rest = constant;
+        for i in 0..self.mu.len() {
+            let den = 1.0 + nu_e * self.mu[i];
+            // the extreme eigenvalue, and any equal to it: free components, set to zero but one
+            if i == e || den.abs() <= HARD_CASE_GAP {
+                self.wh[i] = 0.0;
+                continue;
+            }
+            let (g, c, mu) = (self.gh[i], self.ch[i], self.mu[i]);
+            let w = -(g + nu_e * c) / den;
+            self.wh[i] = w;
+            rest += 0.5 * mu * w * w + c * w;
+        }
+        let (a, b) = (0.5 * self.mu[e], self.ch[e]);
+        let disc = b * b - 4.0 * a * rest;
+        if a == 0.0 || disc.is_nan() || disc < 0.0 {
+            return false;
+        }
+        let r = disc.sqrt();
+        let roots = [(-b + r) / (2.0 * a), (-b - r) / (2.0 * a)];
+        let g = self.gh[e];
+        let cost = |t: f64| 0.5 * t * t + g * t;
+        let t = if cost(roots[1]) < cost(roots[0]) {
+            roots[1]
+        } else {
+            roots[0]
+        };
+        self.wh[e] = t;
+        t.is_finite()
+    }
+
+    /// The leading-order optimal inputs from `x` into `out` (`N + 4` of them). Where the
+    /// secular equation has no root inside the interval (or none resolved to
+    /// [`SECULAR_RELTOL`] within [`SECULAR_ITERATIONS`] steps), the hard case. `None` when `x` is
+    /// the target or the hard case's quadratic has no real root: the SQP then starts as it
+    /// would without the prediction.
     pub(crate) fn predict(&mut self, x: &State, out: &mut [Input]) -> Option<()> {
         debug_assert_eq!(out.len(), self.m);
         let o = self.offset(x);
@@ -253,13 +304,14 @@ impl NearTarget {
         if b0 == 0.0 && p == Vector2::zeros() {
             return None;
         }
+        let (end_lo, end_hi) = (lo, hi);
         // safeguarded Newton on the decreasing psi, bracketed in (lo, hi)
         let mut nu = 0.0;
         let mut solved = false;
         for _ in 0..SECULAR_ITERATIONS {
             let (psi, dpsi, size) = self.secular(nu, constant);
             if !psi.is_finite() {
-                return None;
+                break;
             }
             let scale = b0.abs() + constant.abs() + size;
             if psi.abs() <= SECULAR_RELTOL * scale.max(f64::MIN_POSITIVE) {
@@ -282,7 +334,14 @@ impl NearTarget {
             }
             nu = next;
         }
-        if !solved {
+        // no root resolved inside: the hard case at the end the bracket closed in on (the root
+        // lies beyond it, or within rounding of its pole)
+        let end = if end_hi - nu < nu - end_lo {
+            end_hi
+        } else {
+            end_lo
+        };
+        if !solved && !self.hard_case(end, constant) {
             return None;
         }
         // u = K p + T w_hat
@@ -400,6 +459,53 @@ mod tests {
                 worst_cost <= 1e-3,
                 "prediction's cost {worst_cost:e} off the optimum"
             );
+        }
+    }
+
+    /// The hard case: a pure lateral offset (no root of the secular equation inside the
+    /// interval) and nearly pure ones (a root within rounding of the pole), both signs, and the
+    /// pure longitudinal and heading offsets on either side of it: each prediction costs the
+    /// cold optimum up to the leading order's error (the optimum of a pure lateral offset is one
+    /// of two mirror-image maneuvers, so the costs are compared, not the inputs) and reaches x*
+    /// to third order.
+    #[test]
+    fn the_hard_case_of_a_lateral_offset_is_predicted_too() {
+        use crate::controller::{Controller, ControllerSettings};
+        for spec in [OcpSpec::paper(1), OcpSpec::pentagon(3)] {
+            let mut ctrl = Controller::new(spec, ControllerSettings::default()).unwrap();
+            let mut nt = NearTarget::new(ctrl.ocp()).unwrap();
+            let m = ctrl.ocp().steps();
+            let mut u = vec![Input::zeros(); m];
+            for o in [
+                [0.0, 1e-3, 0.0],
+                [0.0, -1e-3, 0.0],
+                [1e-12, 1e-3, 0.0],
+                [1e-9, -1e-3, 1e-9],
+                [1e-6, 1e-3, 0.0],
+                [0.0, 1e-3, -1e-6],
+                [0.0, 0.0, 1e-2],
+                [-1e-2, 0.0, 0.0],
+            ] {
+                let x = dilate(&nt, &State::new(o[0], o[1], o[2]), 1.0);
+                assert!(nt.predict(&x, &mut u).is_some(), "no prediction at {o:?}");
+                let sol = ctrl.solve(&x).unwrap();
+                let (e, states) = ctrl.ocp().evaluate(&x, &u).unwrap();
+                let gap = (e.cost - sol.cost) / sol.cost;
+                // relative error of the leading order: of the order of s^2 = |b| (the dropped
+                // lateral weight; 2e-3 at the pentagon's Q)
+                assert!(
+                    gap.abs() <= 5e-3,
+                    "{o:?}: prediction {:e}, optimum {:e}",
+                    e.cost,
+                    sol.cost
+                );
+                let miss = nt.offset(&states[m]).amax();
+                let size = o[0].abs().max(o[2].abs()).max(o[1].abs().sqrt());
+                assert!(
+                    miss <= 4.0 * size.powi(3),
+                    "{o:?}: the prediction misses x* by {miss:e}"
+                );
+            }
         }
     }
 }

@@ -750,3 +750,31 @@ struct WallLoop {
     /// Fallback steps that applied a prompt guess (value below the candidate's cost).
     prompts: usize,
 }
+
+/// The near-target start (`ControllerSettings::near_target_start`) knows no constraint, so it
+/// applies only where the walls keep a slack of at least the predicted plan's extent: never at a
+/// target on a wall, whose loops under offsets of 1e-5 are those without it, bit for bit.
+#[test]
+fn the_near_target_start_stays_off_at_a_target_on_a_wall() {
+    let settings = |near: bool| ControllerSettings {
+        state_tolerance: 1e-6,
+        near_target_start: near,
+        ..ControllerSettings::default()
+    };
+    let (mut on, mut off) = (
+        hexagon_wall_controller(settings(true)),
+        hexagon_wall_controller(settings(false)),
+    );
+    for seed in 36..39u64 {
+        let (a, b) = (
+            hexagon_wall_loop(&mut on, seed),
+            hexagon_wall_loop(&mut off, seed),
+        );
+        assert!(
+            a.end == b.end && a.still == b.still,
+            "seed {seed}: {:?} vs {:?}",
+            a.end,
+            b.end
+        );
+    }
+}

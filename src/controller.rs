@@ -1585,8 +1585,9 @@ impl Controller {
 
     /// The leading-order prediction near x* as the warm start of a step that is not nominal
     /// (into `guess_u`, with its rollout from `start` in `guess_x`; see
-    /// [`ControllerSettings::near_target_start`]): true if it applies, that is if the secular
-    /// equation was solved, the plan's heading stays within [`NEAR_TARGET_HEADING`] of the
+    /// [`ControllerSettings::near_target_start`]): true if it applies, that is if the
+    /// leading-order problem was solved (a root of the secular equation or its hard case), the
+    /// plan's heading stays within [`NEAR_TARGET_HEADING`] of the
     /// target's and the plan keeps every inequality of (18), the walls of C with a slack of at
     /// least the plan's extent about x* (the leading order knows no constraint).
     fn near_target_start(&mut self, start: &State) -> bool {

@@ -38,6 +38,10 @@ const SECULAR_ITERATIONS: usize = 200;
 /// case ([`NearTarget::hard_case`]).
 const HARD_CASE_GAP: f64 = 1e-12;
 
+/// The hard case is taken only where the secular iteration closed in on a pole: some
+/// `1 + nu mu_i` at most this (an iteration that stopped elsewhere gives no prediction).
+const HARD_CASE_POLE: f64 = 1e-3;
+
 /// The secular equation counts as solved when `|psi|` is below this fraction of its terms'
 /// scale (`|b_0|`, the constant part of `Y` and the magnitude of its other terms).
 const SECULAR_RELTOL: f64 = 1e-13;
@@ -261,8 +265,9 @@ impl NearTarget {
         if a == 0.0 || disc.is_nan() || disc < 0.0 {
             return false;
         }
-        let r = disc.sqrt();
-        let roots = [(-b + r) / (2.0 * a), (-b - r) / (2.0 * a)];
+        // the two roots without cancellation: q / a and rest / q
+        let q = -0.5 * (b + b.signum() * disc.sqrt());
+        let roots = [q / a, if q == 0.0 { 0.0 } else { rest / q }];
         let g = self.gh[e];
         let cost = |t: f64| 0.5 * t * t + g * t;
         let t = if cost(roots[1]) < cost(roots[0]) {
@@ -335,14 +340,17 @@ impl NearTarget {
             nu = next;
         }
         // no root resolved inside: the hard case at the end the bracket closed in on (the root
-        // lies beyond it, or within rounding of its pole)
-        let end = if end_hi - nu < nu - end_lo {
-            end_hi
-        } else {
-            end_lo
-        };
-        if !solved && !self.hard_case(end, constant) {
-            return None;
+        // lies beyond it, or within rounding of its pole), if it did close in on one
+        if !solved {
+            let (mu_min, mu_max) = (self.mu.min(), self.mu.max());
+            let (den_hi, den_lo) = (1.0 + nu * mu_min, 1.0 + nu * mu_max);
+            if den_hi.min(den_lo) > HARD_CASE_POLE {
+                return None;
+            }
+            let end = if den_hi < den_lo { end_hi } else { end_lo };
+            if !self.hard_case(end, constant) {
+                return None;
+            }
         }
         // u = K p + T w_hat
         self.u.gemv(1.0, &self.t, &self.wh, 0.0);

@@ -753,7 +753,8 @@ struct WallLoop {
 
 /// The near-target start (`ControllerSettings::near_target_start`) knows no constraint, so it
 /// applies only where the walls keep a slack of at least the predicted plan's extent: never at a
-/// target on a wall, whose loops under offsets of 1e-5 are those without it, bit for bit.
+/// target on a wall (here the hexagon's vertex), whose loops under offsets of 1e-5 apply the same
+/// inputs with it as without it, bit for bit.
 #[test]
 fn the_near_target_start_stays_off_at_a_target_on_a_wall() {
     let settings = |near: bool| ControllerSettings {
@@ -761,20 +762,25 @@ fn the_near_target_start_stays_off_at_a_target_on_a_wall() {
         near_target_start: near,
         ..ControllerSettings::default()
     };
-    let (mut on, mut off) = (
-        hexagon_wall_controller(settings(true)),
-        hexagon_wall_controller(settings(false)),
-    );
+    let inputs = |near: bool, seed: u64| {
+        let mut ctrl = hexagon_wall_controller(settings(near));
+        let model = *ctrl.ocp().model();
+        let ws = ctrl.ocp().workspace().clone();
+        let mut rng = Uniform(seed);
+        let mut x = common::hexagon_wall().1;
+        let mut applied = Vec::new();
+        for _ in 0..80 {
+            let m = common::onto_workspace(&ws, x + rng.offset(1e-5));
+            let u = ctrl.step(&m).unwrap();
+            applied.push(u);
+            x = model.f(&x, &u);
+        }
+        applied
+    };
     for seed in 36..39u64 {
-        let (a, b) = (
-            hexagon_wall_loop(&mut on, seed),
-            hexagon_wall_loop(&mut off, seed),
-        );
         assert!(
-            a.end == b.end && a.still == b.still,
-            "seed {seed}: {:?} vs {:?}",
-            a.end,
-            b.end
+            inputs(true, seed) == inputs(false, seed),
+            "seed {seed}: the applied inputs differ"
         );
     }
 }

@@ -1415,7 +1415,14 @@ impl Controller {
     /// The sequence in `guess_u` from `xs` becomes the candidate (`cand_u`/`cand_x`, `best`) if
     /// it is admissible and cheaper than `best`.
     fn try_sequence(&mut self, xs: &State, best: &mut Option<SequenceEval>) {
-        let e = self.ocp.rollout_eval(xs, &self.guess_u, &mut self.trial_x);
+        // a sequence not cheaper than the best so far is never taken: its rollout may stop early
+        let bound = best.map_or(f64::INFINITY, |b| b.cost);
+        let Some(e) = self
+            .ocp
+            .rollout_eval_below(xs, &self.guess_u, &mut self.trial_x, bound)
+        else {
+            return;
+        };
         if admissible(&e, self.settings.accept_tolerance) && best.is_none_or(|b| e.cost < b.cost) {
             *best = Some(e);
             self.cand_u.copy_from_slice(&self.guess_u);

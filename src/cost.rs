@@ -74,7 +74,14 @@ pub struct StageCost {
     target: State,
     t_nodes: [f64; QUADRATURE_NODES],
     w_nodes: [f64; QUADRATURE_NODES],
+    /// Whether every computed stage value is `>= 0` (see [`StageCost::values_nonnegative`]).
+    nonnegative: bool,
 }
+
+/// Smallest ratio of the extreme eigenvalues of `Q` and of `R` for which a computed quadratic
+/// form is never negative: the rounding error of `e' Q e` (nine products of a 3x3 form) is at
+/// most about `9 u e'|Q|e <= 3e-15 lambda_max |e|^2` (`u = 1.1e-16`), below `lambda_min |e|^2`.
+const NONNEGATIVE_CONDITION: f64 = 1e-12;
 
 /// Check that a square matrix is symmetric (to `1e-12` relative) and positive definite.
 pub(crate) fn check_spd<const D: usize>(
@@ -125,6 +132,14 @@ impl StageCost {
             t_nodes[i] = 0.5 * dt * (x[i] + 1.0);
             w_nodes[i] = 0.5 * dt * w[i];
         }
+        let well_conditioned = |m: nalgebra::DMatrix<f64>| {
+            let eig = m.symmetric_eigenvalues();
+            eig.min() >= NONNEGATIVE_CONDITION * eig.max()
+        };
+        let nonnegative =
+            well_conditioned(nalgebra::DMatrix::from_column_slice(3, 3, q.as_slice()))
+                && well_conditioned(nalgebra::DMatrix::from_column_slice(2, 2, r.as_slice()))
+                && w_nodes.iter().all(|w| *w > 0.0);
         Ok(Self {
             q,
             r,
@@ -133,7 +148,18 @@ impl StageCost {
             target,
             t_nodes,
             w_nodes,
+            nonnegative,
         })
+    }
+
+    /// Whether every stage value [`StageCost::value`] computes is `>= 0` in floating point, not
+    /// only in exact arithmetic: true when the extreme eigenvalues of `Q` and of `R` are within
+    /// a factor `1e12` (the quadrature weights are positive, so a stage value is a sum of
+    /// non-negative products). Then a partial sum of stage costs is a lower bound of the whole
+    /// sum as computed (floating-point addition of a non-negative term never decreases it),
+    /// which lets a rollout stop once it is costlier than a bound (`Ocp::rollout_eval_below`).
+    pub(crate) fn values_nonnegative(&self) -> bool {
+        self.nonnegative
     }
 
     /// `Q`.

@@ -450,6 +450,53 @@ impl Ocp {
         }
     }
 
+    /// [`Ocp::rollout_eval`] of a sequence that matters only if it costs less than `bound`:
+    /// `None` as soon as the partial cost reaches `bound` (where every computed stage value is
+    /// `>= 0`, [`StageCost::values_nonnegative`], the whole cost as `rollout_eval` computes it
+    /// would reach it too), else exactly `rollout_eval`'s result (the same sums in the same
+    /// order). `states` is scratch in the `None` case.
+    pub(crate) fn rollout_eval_below(
+        &self,
+        x0: &State,
+        inputs: &[Input],
+        states: &mut [State],
+        bound: f64,
+    ) -> Option<SequenceEval> {
+        if !self.cost.values_nonnegative() || bound.is_nan() || bound == f64::INFINITY {
+            return Some(self.rollout_eval(x0, inputs, states));
+        }
+        debug_assert_eq!(inputs.len() + 1, states.len());
+        states[0] = *x0;
+        let mut cost = 0.0;
+        let mut viol: f64 = 0.0;
+        let mut first: f64 = 0.0;
+        for (k, u) in inputs.iter().enumerate() {
+            let x = states[k];
+            cost += self.cost.value(&x, u, self.stage_kind(k));
+            if cost >= bound {
+                return None;
+            }
+            viol = viol.max(self.step_violation(k, &x, u));
+            states[k + 1] = self.model.f(&x, u);
+            viol = viol.max(self.state_violation(&states[k + 1]));
+            if k == 0 {
+                first = viol;
+            }
+        }
+        let terminal = (states[inputs.len()] - self.spec.target).amax();
+        if !cost.is_finite() {
+            cost = f64::INFINITY;
+            viol = f64::INFINITY;
+            first = f64::INFINITY;
+        }
+        Some(SequenceEval {
+            cost,
+            max_violation: viol.max(terminal),
+            inequality_violation: viol,
+            first_step_violation: first,
+        })
+    }
+
     /// Check a start state and an input sequence of length `N + 4` (finite entries).
     fn check_sequence(&self, x0: &State, inputs: &[Input]) -> Result<()> {
         if inputs.len() != self.steps() {
@@ -703,5 +750,64 @@ mod tests {
             }
         }
         assert!(reached >= 10, "reached the target {reached} times");
+    }
+
+    /// `rollout_eval_below` is `rollout_eval` where it returns (bit for bit) and returns `None`
+    /// only where `rollout_eval`'s cost reaches the bound: random sequences from random states,
+    /// bounds at random fractions of the true cost (0.2 ... 1.5) and exactly at it; with a `Q`
+    /// of condition 1e14 (whose forms may round below zero) it never stops early.
+    #[test]
+    fn a_bounded_rollout_stops_only_where_the_cost_reaches_the_bound() {
+        let mut seed = 0x0b0du64;
+        let mut uniform = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let ill = OcpSpec {
+            q: Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1e-14, 0.2)),
+            ..OcpSpec::paper(2)
+        };
+        for (spec, prunes) in [
+            (OcpSpec::paper(2), true),
+            (OcpSpec::pentagon(3), true),
+            (ill, false),
+        ] {
+            let ocp = Ocp::new(spec).unwrap();
+            assert_eq!(ocp.cost().values_nonnegative(), prunes);
+            let m = ocp.steps();
+            let (mut xs, mut ys) = (vec![State::zeros(); m + 1], vec![State::zeros(); m + 1]);
+            let (mut stopped, mut kept) = (0, 0);
+            for _ in 0..300 {
+                let x0 = State::new(
+                    2.0 * uniform() - 1.0,
+                    2.0 * uniform() - 1.0,
+                    4.0 * uniform() - 2.0,
+                );
+                let u: Vec<Input> = (0..m)
+                    .map(|_| Input::new(0.5 * uniform() - 0.25, 2.0 * uniform() - 1.0))
+                    .collect();
+                let full = ocp.rollout_eval(&x0, &u, &mut xs);
+                let f = 0.2 + 1.3 * uniform();
+                for bound in [f * full.cost, full.cost] {
+                    match ocp.rollout_eval_below(&x0, &u, &mut ys, bound) {
+                        None => {
+                            assert!(prunes && full.cost >= bound, "{} vs {bound}", full.cost);
+                            stopped += 1;
+                        }
+                        Some(e) => {
+                            assert_eq!(e, full);
+                            assert_eq!(xs, ys);
+                            kept += 1;
+                        }
+                    }
+                }
+            }
+            assert!(
+                !prunes || (stopped >= 100 && kept >= 100),
+                "{stopped} stopped, {kept} kept"
+            );
+        }
     }
 }

@@ -83,11 +83,12 @@ pub struct StageCost {
 /// most about `9 u e'|Q|e <= 3e-15 lambda_max |e|^2` (`u = 1.1e-16`), below `lambda_min |e|^2`.
 const NONNEGATIVE_CONDITION: f64 = 1e-12;
 
-/// Check that a square matrix is symmetric (to `1e-12` relative) and positive definite.
+/// Check that a square matrix is symmetric (to `1e-12` relative) and positive definite;
+/// returns its smallest and largest eigenvalue.
 pub(crate) fn check_spd<const D: usize>(
     name: &'static str,
     m: &nalgebra::SMatrix<f64, D, D>,
-) -> Result<()> {
+) -> Result<(f64, f64)> {
     check_all_finite(name, m.as_slice())?;
     let scale = m.amax().max(f64::MIN_POSITIVE);
     if (m - m.transpose()).amax() > 1e-12 * scale {
@@ -96,16 +97,15 @@ pub(crate) fn check_spd<const D: usize>(
             reason: "must be symmetric".into(),
         });
     }
-    let min_eig = nalgebra::DMatrix::from_column_slice(D, D, m.as_slice())
-        .symmetric_eigenvalues()
-        .min();
+    let eig = nalgebra::DMatrix::from_column_slice(D, D, m.as_slice()).symmetric_eigenvalues();
+    let (min_eig, max_eig) = (eig.min(), eig.max());
     if min_eig <= 0.0 || !min_eig.is_finite() {
         return Err(Error::InvalidArgument {
             name,
             reason: format!("must be positive definite (smallest eigenvalue {min_eig:.3e})"),
         });
     }
-    Ok(())
+    Ok((min_eig, max_eig))
 }
 
 impl StageCost {
@@ -120,8 +120,8 @@ impl StageCost {
         beta: f64,
         target: State,
     ) -> Result<Self> {
-        check_spd("Q", &q)?;
-        check_spd("R", &r)?;
+        let q_eig = check_spd("Q", &q)?;
+        let r_eig = check_spd("R", &r)?;
         check_positive("dt", dt)?;
         check_positive("beta", beta)?;
         check_all_finite("target", target.as_slice())?;
@@ -132,14 +132,9 @@ impl StageCost {
             t_nodes[i] = 0.5 * dt * (x[i] + 1.0);
             w_nodes[i] = 0.5 * dt * w[i];
         }
-        let well_conditioned = |m: nalgebra::DMatrix<f64>| {
-            let eig = m.symmetric_eigenvalues();
-            eig.min() >= NONNEGATIVE_CONDITION * eig.max()
-        };
+        let well_conditioned = |(min, max): (f64, f64)| min >= NONNEGATIVE_CONDITION * max;
         let nonnegative =
-            well_conditioned(nalgebra::DMatrix::from_column_slice(3, 3, q.as_slice()))
-                && well_conditioned(nalgebra::DMatrix::from_column_slice(2, 2, r.as_slice()))
-                && w_nodes.iter().all(|w| *w > 0.0);
+            well_conditioned(q_eig) && well_conditioned(r_eig) && w_nodes.iter().all(|w| *w > 0.0);
         Ok(Self {
             q,
             r,

@@ -59,6 +59,8 @@ mod ocp;
 mod sets;
 mod simulation;
 mod sqp;
+#[cfg(test)]
+mod test_support;
 mod theory;
 
 #[cfg(feature = "python")]

@@ -495,16 +495,7 @@ pub(crate) fn guess_24_unchecked(horizon: usize, m: &Maneuver) -> Vec<Input> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    /// A seeded uniform source on `[0, 1)` (a linear congruential generator).
-    fn uniform_source(mut seed: u64) -> impl FnMut() -> f64 {
-        move || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
+    use crate::test_support::uniform_source;
 
     /// Closed-form rollout of a maneuver of on-the-spot turns and straight drives (independent
     /// of the model of (6)): a turn adds `u2 dt` to the heading, a drive moves `u1 dt` along it.

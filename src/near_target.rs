@@ -63,6 +63,9 @@ pub(crate) struct NearTarget {
     c_hat: DMatrix<f64>,
     /// The generalized eigenvalues of `(B_r, H_r)`.
     mu: DVector<f64>,
+    /// The interval `(-1 / mu_max, -1 / mu_min)` of the multipliers that keep `H + nu B`
+    /// positive semidefinite.
+    ends: (f64, f64),
     /// The constant part of `Y` after elimination: `p' S_e p`.
     s_e: Matrix2<f64>,
     /// Buffers of one prediction.
@@ -187,6 +190,18 @@ impl NearTarget {
         {
             return None;
         }
+        // H + nu B >= 0 on [lo, hi] (B is indefinite: both ends finite)
+        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
+        for &mu in eig.eigenvalues.iter() {
+            if mu > 0.0 {
+                lo = lo.max(-1.0 / mu);
+            } else if mu < 0.0 {
+                hi = hi.min(-1.0 / mu);
+            }
+        }
+        if !(lo.is_finite() && hi.is_finite()) {
+            return None;
+        }
         Some(Self {
             m,
             cos_t,
@@ -197,6 +212,7 @@ impl NearTarget {
             g_hat,
             c_hat,
             mu: eig.eigenvalues,
+            ends: (lo, hi),
             s_e,
             gh: DVector::zeros(r),
             ch: DVector::zeros(r),
@@ -294,22 +310,11 @@ impl NearTarget {
             self.ch[i] = self.c_hat[(i, 0)] * p[0] + self.c_hat[(i, 1)] * p[1];
         }
         let constant = b0 + (p.transpose() * self.s_e * p)[0];
-        // H + nu B >= 0 on [lo, hi]
-        let (mut lo, mut hi) = (f64::NEG_INFINITY, f64::INFINITY);
-        for &mu in self.mu.iter() {
-            if mu > 0.0 {
-                lo = lo.max(-1.0 / mu);
-            } else if mu < 0.0 {
-                hi = hi.min(-1.0 / mu);
-            }
-        }
-        if !(lo.is_finite() && hi.is_finite()) {
-            return None;
-        }
         if b0 == 0.0 && p == Vector2::zeros() {
             return None;
         }
-        let (end_lo, end_hi) = (lo, hi);
+        let (end_lo, end_hi) = self.ends;
+        let (mut lo, mut hi) = self.ends;
         // safeguarded Newton on the decreasing psi, bracketed in (lo, hi)
         let mut nu = 0.0;
         let mut solved = false;
@@ -412,13 +417,7 @@ mod tests {
     #[test]
     fn the_prediction_is_the_cold_optimum_near_the_target() {
         use crate::controller::{Controller, ControllerSettings};
-        let mut seed = 0x6e74u64;
-        let mut uniform = move || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut uniform = crate::test_support::uniform_source(0x6e74u64);
         // a target heading, unequal position weights (pentagon) and cross terms of Q
         let tilted = OcpSpec {
             target: State::new(0.3, -0.2, 0.4),

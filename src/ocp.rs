@@ -193,6 +193,16 @@ pub struct SequenceEval {
     pub first_step_violation: f64,
 }
 
+impl SequenceEval {
+    /// An infeasible sequence of infinite cost (every comparison of costs ranks it last).
+    pub(crate) const INFEASIBLE: SequenceEval = SequenceEval {
+        cost: f64::INFINITY,
+        max_violation: f64::INFINITY,
+        inequality_violation: f64::INFINITY,
+        first_step_violation: f64::INFINITY,
+    };
+}
+
 impl Ocp {
     /// Validate a specification.
     ///
@@ -419,35 +429,9 @@ impl Ocp {
         inputs: &[Input],
         states: &mut [State],
     ) -> SequenceEval {
-        debug_assert_eq!(inputs.len() + 1, states.len());
-        states[0] = *x0;
-        let mut cost = 0.0;
-        let mut viol: f64 = 0.0;
-        let mut first: f64 = 0.0;
-        for (k, u) in inputs.iter().enumerate() {
-            let x = states[k];
-            cost += self.cost.value(&x, u, self.stage_kind(k));
-            viol = viol.max(self.step_violation(k, &x, u));
-            states[k + 1] = self.model.f(&x, u);
-            viol = viol.max(self.state_violation(&states[k + 1]));
-            if k == 0 {
-                first = viol;
-            }
-        }
-        let terminal = (states[inputs.len()] - self.spec.target).amax();
-        if !cost.is_finite() {
-            // overflow (or NaN from inf - inf): an infeasible sequence of infinite cost, so
-            // that every comparison of costs ranks it last
-            cost = f64::INFINITY;
-            viol = f64::INFINITY;
-            first = f64::INFINITY;
-        }
-        SequenceEval {
-            cost,
-            max_violation: viol.max(terminal),
-            inequality_violation: viol,
-            first_step_violation: first,
-        }
+        // without a bound the rollout runs to the end
+        self.rollout_eval_until(x0, inputs, states, None)
+            .unwrap_or(SequenceEval::INFEASIBLE)
     }
 
     /// [`Ocp::rollout_eval`] of a sequence that matters only if it costs less than `bound`:
@@ -462,9 +446,19 @@ impl Ocp {
         states: &mut [State],
         bound: f64,
     ) -> Option<SequenceEval> {
-        if !self.cost.values_nonnegative() || bound.is_nan() || bound == f64::INFINITY {
-            return Some(self.rollout_eval(x0, inputs, states));
-        }
+        let bound = (self.cost.values_nonnegative() && bound < f64::INFINITY).then_some(bound);
+        self.rollout_eval_until(x0, inputs, states, bound)
+    }
+
+    /// The rollout and evaluation of [`Ocp::rollout_eval`], stopped (`None`) once the partial
+    /// cost reaches `bound`.
+    fn rollout_eval_until(
+        &self,
+        x0: &State,
+        inputs: &[Input],
+        states: &mut [State],
+        bound: Option<f64>,
+    ) -> Option<SequenceEval> {
         debug_assert_eq!(inputs.len() + 1, states.len());
         states[0] = *x0;
         let mut cost = 0.0;
@@ -473,7 +467,7 @@ impl Ocp {
         for (k, u) in inputs.iter().enumerate() {
             let x = states[k];
             cost += self.cost.value(&x, u, self.stage_kind(k));
-            if cost >= bound {
+            if bound.is_some_and(|b| cost >= b) {
                 return None;
             }
             viol = viol.max(self.step_violation(k, &x, u));
@@ -485,9 +479,9 @@ impl Ocp {
         }
         let terminal = (states[inputs.len()] - self.spec.target).amax();
         if !cost.is_finite() {
-            cost = f64::INFINITY;
-            viol = f64::INFINITY;
-            first = f64::INFINITY;
+            // overflow (or NaN from inf - inf): an infeasible sequence of infinite cost, so
+            // that every comparison of costs ranks it last
+            return Some(SequenceEval::INFEASIBLE);
         }
         Some(SequenceEval {
             cost,
@@ -758,13 +752,7 @@ mod tests {
     /// of condition 1e14 (whose forms may round below zero) it never stops early.
     #[test]
     fn a_bounded_rollout_stops_only_where_the_cost_reaches_the_bound() {
-        let mut seed = 0x0b0du64;
-        let mut uniform = move || {
-            seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (seed >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut uniform = crate::test_support::uniform_source(0x0b0du64);
         let ill = OcpSpec {
             q: Matrix3::from_diagonal(&nalgebra::Vector3::new(1.0, 1e-14, 0.2)),
             ..OcpSpec::paper(2)

@@ -500,13 +500,7 @@ fn a_full_step_is_tested_on_the_evaluation_the_next_iteration_uses() {
     let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
     let dt = ocp.model().dt();
     let vars = solver.lay.n;
-    let mut seed = 0x5eedu64;
-    let mut uniform = move || {
-        seed = seed
-            .wrapping_mul(6364136223846793005)
-            .wrapping_add(1442695040888963407);
-        (seed >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut uniform = crate::test_support::uniform_source(0x5eedu64);
     let (mut kept, mut rejected) = (0, [0usize; 3]);
     for (i, (x0, u, s)) in loop_plans(n, 1e-2).iter().enumerate() {
         solver.start_iterate(x0, u, Some(s), WarmMultipliers::Zero);

@@ -89,21 +89,31 @@ pub struct ControllerSettings {
     /// candidate and the acceptance test are the same. (A step whose SQP resumes the iterate
     /// of a step that waited, see [`Controller`], adds no correction.)
     pub warm_start_prediction: bool,
-    /// Near-target start (default true): a step that is not nominal, close to x* (there is no
-    /// distance test: closeness is what the heading bound and the walls' slack below imply),
-    /// starts the
+    /// Near-target start (default true): a warm step close to x* but more than
+    /// `accept_tolerance` from it (max-norm; there is no other distance test: closeness is
+    /// what the heading bound and the walls' slack below imply) starts the
     /// SQP from the global minimum of the leading-order problem of OCP (18) at the measured
     /// state, with multipliers fitted to it ([`WarmMultipliers::Estimated`]), instead of from
-    /// the re-anchored shift. Near x* the OCP is, up to relative terms of the order of the
+    /// the re-anchored shift (not nominal) or the predicted shift (nominal). Near x* the OCP
+    /// is, up to relative terms of the order of the
     /// squared offset, invariant under the dilation `(a, b, phi) -> (s a, s^2 b, s phi)` of the
     /// offset along, across and in the target heading; under measurement noise of size
     /// `sigma` a parked robot hovers at offsets `a, phi ~ sqrt(sigma)`, where every measured
     /// state asks for a new maneuver and the shift of the previous one is no good start (4 to
-    /// 9 SQP iterations at `sigma = 1e-3`, 1 or 2 from the prediction). Applied where the
+    /// 9 SQP iterations at `sigma = 1e-3`, 1 or 2 from the prediction). Without noise the
+    /// receding horizon asks for a new maneuver at every step too, and the prediction is the
+    /// better start there as well (noise-free Section VI loops: 1.28 / 1.52 / 1.55 / 1.67 SQP
+    /// iterations per warm step at N = 1 / 5 / 10 / 20 instead of 1.62 / 2.08 / 2.02 / 1.84,
+    /// the same closed-loop costs to 7 digits); within `accept_tolerance` the robot is
+    /// parked and keeps its plan (the prediction is rounding there). Applied where the
     /// predicted plan's heading stays within [`NEAR_TARGET_HEADING`] of the target's and the
     /// plan keeps every inequality of (18), the walls of C with a slack of at least the plan's
-    /// extent about x* (so not for a target on or beside a wall, where walls bind). Like the predicted warm start it changes only where
-    /// the SQP starts: the certified candidate and the acceptance test are the same.
+    /// extent about x* (so not for a target on or beside a wall, where walls bind); free
+    /// inputs that the leading order puts beyond the wheel-speed limits are first scaled onto
+    /// the boundary of U and the terminal inputs corrected to end at x* again (larger offsets
+    /// under larger noise ask for saturating maneuvers). Like the predicted warm start it
+    /// changes only where the SQP starts: the certified candidate and the acceptance test are
+    /// the same.
     pub near_target_start: bool,
     /// Full SQP steps in the converged warm step (default true): every QP step of a warm solve
     /// is taken in full, as a fixed-step SQP does (acados' default globalization), with the
@@ -1510,7 +1520,8 @@ impl Controller {
     /// into every node (multiple shooting accepts the infeasible start, and the certified
     /// candidate stays the cheaper admissible one of the re-anchored shift and the guesses (24)).
     /// After a step that waited with its SQP cut off, either way from that SQP's iterate instead
-    /// (`resume`).
+    /// (`resume`). Close to x* (but not parked at it), either way from the leading-order
+    /// prediction where it passes its gate ([`ControllerSettings::near_target_start`]).
     fn warm_solve(&mut self, xs: &State, pred: &State, nominal: bool) -> SqpReport {
         let cap = if self.settings.real_time {
             1
@@ -1538,10 +1549,12 @@ impl Controller {
             start[0] = p[0];
             start[1] = p[1];
         }
-        // close to x* a step that is not nominal starts from the leading-order prediction
-        let near = !nominal
-            && !self.resumed
+        // close to x*, but not parked at it, a step starts from the leading-order prediction
+        // (a nominal one too: there the receding horizon asks for a new maneuver at every
+        // step, which the shift of the last one predicts worse)
+        let near = !self.resumed
             && self.settings.near_target_start
+            && (start - *self.ocp.target()).amax() > self.settings.accept_tolerance
             && self.near_target_start(&start);
         let predict = !self.resumed
             && !near
@@ -1590,13 +1603,15 @@ impl Controller {
         report
     }
 
-    /// The leading-order prediction near x* as the warm start of a step that is not nominal
+    /// The leading-order prediction near x* as the warm start of a warm step
     /// (into `guess_u`, with its rollout from `start` in `guess_x`; see
     /// [`ControllerSettings::near_target_start`]): true if it applies, that is if the
     /// leading-order problem was solved (a root of the secular equation or its hard case), the
     /// plan's heading stays within [`NEAR_TARGET_HEADING`] of the
     /// target's and the plan keeps every inequality of (18), the walls of C with a slack of at
-    /// least the plan's extent about x* (the leading order knows no constraint).
+    /// least the plan's extent about x* (the leading order knows no constraint), after its free
+    /// inputs beyond U were scaled onto the boundary of U and, if any was, its terminal inputs
+    /// corrected to end at x* ([`Ocp`]'s terminal correction).
     fn near_target_start(&mut self, start: &State) -> bool {
         let Some(near) = self.near.as_mut() else {
             return false;
@@ -1608,6 +1623,33 @@ impl Controller {
         }
         let ocp = &self.ocp;
         let dt = ocp.model().dt();
+        // the leading order knows no wheel-speed limit: free inputs beyond U are scaled onto
+        // its boundary (a start on the face the optimum has active; U is linear in u, so the
+        // QP holds it exactly), and the four terminal inputs are corrected by Gauss–Newton to
+        // end the scaled plan at x* again (whether or not to tolerance: the SQP finishes it).
+        // Refusing such predictions left those steps to the re-anchored shift of a much
+        // smaller maneuver (N = 1, sigma = 1e-2: up to 10 SQP iterations, 27 of 885 steps 6
+        // or more; scaled alone, without the correction, the start was worse in some)
+        let uset = ocp.input_set();
+        let mut scaled = false;
+        for u in &mut self.guess_u[..ocp.horizon()] {
+            if let Some(alpha) = uset.boundary_scaling(u).filter(|a| *a < 1.0) {
+                *u *= alpha;
+                scaled = true;
+            }
+        }
+        if scaled {
+            // (leaves guess_x the rollout of the corrected inputs, which stay finite)
+            ocp.correct_terminal(
+                start,
+                &mut self.guess_u,
+                &mut self.guess_x,
+                TERMINAL_CORRECTIONS,
+            );
+        } else {
+            ocp.model()
+                .rollout_into(start, &self.guess_u, &mut self.guess_x);
+        }
         let mut phi = start[2] - ocp.target()[2];
         for u in &self.guess_u {
             phi += dt * u[1];
@@ -1615,8 +1657,6 @@ impl Controller {
                 return false;
             }
         }
-        ocp.model()
-            .rollout_into(start, &self.guess_u, &mut self.guess_x);
         // the plan's extent about x*: the walls must keep at least that much slack from every
         // state and every g of (12) (a target on or near a wall has inequality rows active
         // at the optimum, which the leading order knows nothing of)
@@ -1628,9 +1668,8 @@ impl Controller {
         let ws = ocp.workspace();
         (0..ocp.steps()).all(|k| {
             let (x, u) = (&self.guess_x[k], &self.guess_u[k]);
-            let inputs_ok = ocp.turn_rate_set().violation(u) <= 0.0
-                && (k >= ocp.horizon() || ocp.input_set().violation(u) <= 0.0);
-            inputs_ok
+            // (the free inputs are in U: scaled above, on its boundary up to rounding)
+            ocp.turn_rate_set().violation(u) <= 0.0
                 && aux_point_defined(dt, u)
                 && ws.max_constraint(&aux_point_unchecked(dt, x, u)) <= -extent
                 && ws.max_constraint(&self.guess_x[k + 1].xy()) <= -extent

@@ -119,9 +119,12 @@ fn infeasible_linearization_at_rest_skips_the_interior_point_qps() {
     // elastic QP. Now the active-set QP proves the infeasibility: the converged controller goes
     // on with the elastic QP, the real-time one applies its certified candidate.
     use tmpc::SqpStatus;
-    for real_time in [true, false] {
+    // with the near-target start the loop parks by another path, which does not pass through
+    // that state: the case is run with it off, and with it on for the interior-point bound
+    for (real_time, near) in [(true, false), (false, false), (true, true), (false, true)] {
         let settings = ControllerSettings {
             real_time,
+            near_target_start: near,
             ..ControllerSettings::default()
         };
         let mut ctrl = Controller::new(OcpSpec::paper(10), settings).unwrap();
@@ -136,7 +139,7 @@ fn infeasible_linearization_at_rest_skips_the_interior_point_qps() {
             }
             x = ctrl.ocp().model().f(&x, &r.input);
         }
-        if real_time {
+        if real_time && !near {
             assert!(
                 infeasible > 0,
                 "the case no longer reaches the infeasible linearization"
@@ -145,7 +148,7 @@ fn infeasible_linearization_at_rest_skips_the_interior_point_qps() {
         }
         assert!(
             most <= 60,
-            "real_time={real_time}: a warm step took {most} interior-point iterations"
+            "real_time={real_time}, near={near}: a warm step took {most} interior-point iterations"
         );
     }
 }
@@ -368,8 +371,10 @@ fn full_warm_steps_leave_the_cold_solve_and_the_real_time_mode_alone() {
 /// for a new maneuver; started from the leading-order prediction (with estimated multipliers)
 /// those steps need at most half the SQP iterations of the re-anchored shift, every step stays
 /// certified, and at equal measured states the values are equal to the solves' tolerance (the
-/// same local minima; the noisy loops part later, their sums of values agree to 1e-4). Off, it
-/// leaves the noise-free loops bit for bit (nominal steps never use it).
+/// same local minima; the noisy loops part later, their sums of values agree to 1e-4). The
+/// noise-free loops (nominal steps, which near x* start there too) keep their states to 1e-6
+/// and values to 5e-8 relative (measured 8e-8 and 5e-10) in at least 10 % fewer SQP
+/// iterations (227 against 287 at N = 1, 269 against 369 at N = 5).
 #[test]
 fn the_near_target_start_halves_the_noisy_iterations_near_x_star() {
     let settings = |near: bool| ControllerSettings {
@@ -433,13 +438,67 @@ fn the_near_target_start_halves_the_noisy_iterations_near_x_star() {
             (c_on - c_off).abs() <= 1e-4 * c_off,
             "N={n}: sums of values {c_on} and {c_off}"
         );
-        // noise-free: nominal steps only, the same loops bit for bit
+        // noise-free (nominal steps; near x* they start from the prediction too): the same
+        // closed loops to the solves' tolerance, in fewer SQP iterations
         let (a, b) = (
             loops(n, settings(true), 0.0),
             loops(n, settings(false), 0.0),
         );
+        let (mut dx, mut dv) = (0.0_f64, 0.0_f64);
         for ((xa, ra), (xb, rb)) in a.iter().zip(&b) {
-            assert!(xa == xb && ra.value == rb.value && ra.sqp.iterations == rb.sqp.iterations);
+            dx = dx.max((xa - xb).amax());
+            dv = dv.max((ra.value - rb.value).abs() / ra.value.max(1.0));
         }
+        let its =
+            |r: &[(State, StepReport)]| r.iter().map(|(_, r)| r.sqp.iterations).sum::<usize>();
+        let (its_on, its_off) = (its(&a), its(&b));
+        eprintln!(
+            "N={n} noise-free: states {dx:.1e} and values {dv:.1e} apart, {its_on} against \
+             {its_off} SQP iterations"
+        );
+        assert!(
+            dx <= 1e-6 && dv <= 5e-8,
+            "N={n}: states {dx:e}, values {dv:e} apart"
+        );
+        assert!(
+            (its_on as f64) <= 0.9 * its_off as f64,
+            "N={n}: {its_on} SQP iterations against {its_off}"
+        );
     }
+}
+
+/// The near-target start scales the free inputs that the leading order puts beyond the
+/// wheel-speed limits onto the boundary of U and corrects the terminal inputs to end at x*
+/// again. Under noise of sigma = 1e-2 at N = 1 a robot parked within about 0.15 of x* needs
+/// maneuvers that saturate U; the unconstrained prediction failed the gate there, and those
+/// steps started from the re-anchored shift of the previous, much smaller maneuver (first QP
+/// step up to 0.7). Along the five noisy passes of `warm_step_stats` that was 2.72 SQP
+/// iterations per warm step, at most 10, 27 steps with 6 or more; now 2.55, at most 7, 2 such
+/// steps. Every applied plan is certified.
+#[test]
+fn the_near_target_start_keeps_saturating_maneuvers_off_the_iteration_tail() {
+    let reports = gaussian_loops(1, ControllerSettings::default(), 1e-2);
+    let warm: Vec<_> = reports.iter().filter(|(k, _, _)| *k > 0).collect();
+    let worst = warm.iter().map(|(_, _, r)| r.sqp.iterations).max().unwrap();
+    let slow = warm
+        .iter()
+        .filter(|(_, _, r)| r.sqp.iterations >= 6)
+        .count();
+    let mean =
+        warm.iter().map(|(_, _, r)| r.sqp.iterations).sum::<usize>() as f64 / warm.len() as f64;
+    eprintln!(
+        "N=1, sigma=1e-2: {} warm steps, {mean:.2} iterations per step, max {worst}, {slow} with >= 6",
+        warm.len()
+    );
+    for (_, _, r) in &warm {
+        assert!(
+            r.max_violation <= 1e-7,
+            "applied violation {:e}",
+            r.max_violation
+        );
+    }
+    assert!(
+        worst <= 7 && slow <= 4 && mean <= 2.6,
+        "{mean:.2} iterations per step, max {worst}, {slow} steps with >= 6"
+    );
 }

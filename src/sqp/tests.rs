@@ -644,14 +644,17 @@ fn estimated_multipliers_are_those_of_a_converged_solve_without_active_rows() {
                 .iter()
                 .zip(&solver.z)
                 .fold(0.0_f64, |m, (a, b)| m.max((a - b).abs()));
-            // the estimate meets the KKT conditions at the solution at least as well as the
-            // solve's own multipliers (which differ from it along the fit's ill-conditioned
-            // lateral direction, within the solve's tolerance)
+            // the estimate meets the KKT conditions at the solution as well as the solve's own
+            // multipliers (which differ from it along the fit's ill-conditioned lateral
+            // direction, within the solve's tolerance): it minimizes the inputs' stationarity
+            // residual in the 2-norm, and the KKT residual is a max-norm, so up to the norms'
+            // equivalence factor sqrt(2 (N + 4)) (measured up to 1.95 along the loops of this build)
             let k_est = solver.kkt_residual();
             solver.z.copy_from_slice(&z);
             let k_ref = solver.kkt_residual();
+            let equivalence = ((2 * solver.lay.m) as f64).sqrt();
             assert!(
-                k_est <= k_ref + 1e-12 && diff <= 1e-2 * scale,
+                k_est <= equivalence * k_ref + 1e-12 && diff <= 1e-2 * scale,
                 "N={n}: KKT residual {k_est:e} with the estimate, {k_ref:e} with the solve's \
                  multipliers ({diff:e} apart, of size {scale:e})"
             );

@@ -8,8 +8,8 @@
 //!
 //! `cargo run --release --example warm_step_stats -- 1 5` (horizons; default 1 and 5).
 //! `--no-prediction` starts every warm SQP from the plain shifted candidate instead.
-//! `--no-near-target` starts the steps near x* that are not nominal from the re-anchored shift
-//! too (`ControllerSettings::near_target_start = false`).
+//! `--no-near-target` starts the steps near x* from the re-anchored shift (not nominal) or the
+//! predicted shift (nominal) too (`ControllerSettings::near_target_start = false`).
 //! `--line-search` backtracks in the warm SQP as the cold solves do
 //! (`ControllerSettings::warm_full_steps = false`).
 //! `--real-time` runs the certified real-time mode (one QP per warm step).

@@ -89,9 +89,10 @@ pub struct ControllerSettings {
     /// candidate and the acceptance test are the same. (A step whose SQP resumes the iterate
     /// of a step that waited, see [`Controller`], adds no correction.)
     pub warm_start_prediction: bool,
-    /// Near-target start (default true): a warm step close to x* but more than
-    /// `accept_tolerance` from it (max-norm; there is no other distance test: closeness is
-    /// what the heading bound and the walls' slack below imply) starts the
+    /// Near-target start (default true): a warm step close to x* (a nominal one only if more
+    /// than `accept_tolerance` from it, max-norm; there is no other distance test: closeness
+    /// is what the heading bound and the walls' slack below imply, along the Section VI loops
+    /// up to about 0.5 from x*) starts the
     /// SQP from the global minimum of the leading-order problem of OCP (18) at the measured
     /// state, with multipliers fitted to it ([`WarmMultipliers::Estimated`]), instead of from
     /// the re-anchored shift (not nominal) or the predicted shift (nominal). Near x* the OCP
@@ -1549,12 +1550,12 @@ impl Controller {
             start[0] = p[0];
             start[1] = p[1];
         }
-        // close to x*, but not parked at it, a step starts from the leading-order prediction
-        // (a nominal one too: there the receding horizon asks for a new maneuver at every
+        // close to x* a step starts from the leading-order prediction; a nominal one too
+        // unless parked at x* (there the receding horizon asks for a new maneuver at every
         // step, which the shift of the last one predicts worse)
         let near = !self.resumed
             && self.settings.near_target_start
-            && (start - *self.ocp.target()).amax() > self.settings.accept_tolerance
+            && (!nominal || (start - *self.ocp.target()).amax() > self.settings.accept_tolerance)
             && self.near_target_start(&start);
         let predict = !self.resumed
             && !near
@@ -1618,6 +1619,7 @@ impl Controller {
         };
         if (start[2] - self.ocp.target()[2]).abs() > NEAR_TARGET_HEADING
             || near.predict(start, &mut self.guess_u).is_none()
+            || !all_finite_inputs(&self.guess_u)
         {
             return false;
         }
@@ -1649,6 +1651,12 @@ impl Controller {
         } else {
             ocp.model()
                 .rollout_into(start, &self.guess_u, &mut self.guess_x);
+        }
+        // (NaN would pass the tests below: the set tests fold with max)
+        if !all_finite_inputs(&self.guess_u)
+            || !self.guess_x.iter().all(|x| x.iter().all(|v| v.is_finite()))
+        {
+            return false;
         }
         let mut phi = start[2] - ocp.target()[2];
         for u in &self.guess_u {
@@ -2061,6 +2069,11 @@ fn repair_terminal(
         }
     }
     None
+}
+
+/// Whether every entry of `inputs` is finite.
+fn all_finite_inputs(inputs: &[Input]) -> bool {
+    inputs.iter().all(|u| u.iter().all(|v| v.is_finite()))
 }
 
 /// A warm step that is not nominal (a measured state that is not the predicted one) adds the

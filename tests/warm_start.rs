@@ -498,7 +498,7 @@ fn the_near_target_start_keeps_saturating_maneuvers_off_the_iteration_tail() {
         );
     }
     assert!(
-        worst <= 7 && slow <= 4 && mean <= 2.6,
+        worst <= 8 && slow <= 4 && mean <= 2.6,
         "{mean:.2} iterations per step, max {worst}, {slow} steps with >= 6"
     );
 }

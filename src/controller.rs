@@ -1619,7 +1619,6 @@ impl Controller {
         };
         if (start[2] - self.ocp.target()[2]).abs() > NEAR_TARGET_HEADING
             || near.predict(start, &mut self.guess_u).is_none()
-            || !all_finite_inputs(&self.guess_u)
         {
             return false;
         }
@@ -1652,8 +1651,9 @@ impl Controller {
             ocp.model()
                 .rollout_into(start, &self.guess_u, &mut self.guess_x);
         }
-        // (NaN would pass the tests below: the set tests fold with max)
-        if !all_finite_inputs(&self.guess_u)
+        // a non-finite prediction stays non-finite through the scaling (inf * 0 is NaN), and
+        // NaN would pass the tests below (the set tests fold with max)
+        if !self.guess_u.iter().all(|u| u.iter().all(|v| v.is_finite()))
             || !self.guess_x.iter().all(|x| x.iter().all(|v| v.is_finite()))
         {
             return false;
@@ -2069,11 +2069,6 @@ fn repair_terminal(
         }
     }
     None
-}
-
-/// Whether every entry of `inputs` is finite.
-fn all_finite_inputs(inputs: &[Input]) -> bool {
-    inputs.iter().all(|u| u.iter().all(|v| v.is_finite()))
 }
 
 /// A warm step that is not nominal (a measured state that is not the predicted one) adds the

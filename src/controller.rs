@@ -1639,6 +1639,19 @@ impl Controller {
                 scaled = true;
             }
         }
+        // the heading test below, over the free inputs first: the correction leaves them as
+        // they are, so a plan whose free inputs fail it is refused before the correction's
+        // rollouts (the same decision as testing after it)
+        let limit_crossed = |inputs: &[Input]| {
+            let mut phi = start[2] - ocp.target()[2];
+            inputs.iter().any(|u| {
+                phi += dt * u[1];
+                phi.abs() > NEAR_TARGET_HEADING
+            })
+        };
+        if scaled && limit_crossed(&self.guess_u[..ocp.horizon()]) {
+            return false;
+        }
         if scaled {
             // (leaves guess_x the rollout of the corrected inputs, which stay finite)
             ocp.correct_terminal(
@@ -1658,12 +1671,8 @@ impl Controller {
         {
             return false;
         }
-        let mut phi = start[2] - ocp.target()[2];
-        for u in &self.guess_u {
-            phi += dt * u[1];
-            if phi.abs() > NEAR_TARGET_HEADING {
-                return false;
-            }
+        if limit_crossed(&self.guess_u) {
+            return false;
         }
         // the plan's extent about x*: the walls must keep at least that much slack from every
         // state and every g of (12) (a target on or near a wall has inequality rows active

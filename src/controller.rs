@@ -78,8 +78,10 @@ pub struct ControllerSettings {
     /// state of the result on x* by a minimum-norm Gauss–Newton correction of the four terminal
     /// inputs (`REAL_TIME_CORRECTIONS` = 3 steps at most), and applies it only when it passes the
     /// acceptance test of every step (admissible, terminal equality to `accept_tolerance`, no
-    /// costlier than the certified candidate); otherwise the candidate. (25) and every
-    /// constraint are kept; the value is not the optimum.
+    /// costlier than the certified candidate); otherwise the candidate. Every constraint is
+    /// kept, and (25) wherever the converged controller's guarantee holds (`u_N` in U or
+    /// `beta >= q/r`, Lemma 5; otherwise it is checked and reported); the value is not the
+    /// optimum.
     pub real_time: bool,
     /// Predicted warm start: a nominal step starts the SQP from the shifted candidate plus the
     /// correction the previous step's SQP made to its own candidate (inputs, states and

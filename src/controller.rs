@@ -67,7 +67,8 @@ pub struct ControllerSettings {
     /// Threads for the first phase of the multistart (default 1: no thread is spawned). The
     /// starts are independent and merged in a fixed order, so the solution is the same for any
     /// number of threads. The first phase is most of a cold solve: on 2 cores, 2 threads take
-    /// 0.6 of the one-thread time (README, Benchmarks).
+    /// 0.65 (N = 5) and 0.76 (N = 1) of the one-thread time (`cargo bench --bench solver --
+    /// cold_multistart`; README, Benchmarks).
     pub multistart_threads: usize,
     /// SQP iteration cap of a warm step (the cold multistart uses `sqp.max_iterations`). A warm
     /// step that needs more is cut short: its iterate, with the terminal equality repaired, is

@@ -502,3 +502,45 @@ fn the_near_target_start_keeps_saturating_maneuvers_off_the_iteration_tail() {
         "{mean:.2} iterations per step, max {worst}, {slow} steps with >= 6"
     );
 }
+
+#[test]
+fn the_active_set_updates_follow_a_saturated_stretch_of_u() {
+    // The active-set QP's updates, counted in Clarabel solves (one factorization each); the
+    // bounds are the counts of the plain primal-dual update (every negative row leaves, every
+    // violated row enters), so each part fails without its rule.
+    // (a) Where a QP step leaves U beyond a vertex (two of an input's four rows violated,
+    // neither active), the plain update entered both rows, pinning the input to the vertex; at
+    // N = 5 that was the wrong guess 9 of 13 times (the less violated row left again at the next
+    // update). One face per input enters at a time: fewer solves along the N = 1 loops, where
+    // the other rule never acts (one stage is free), noise-free and under the Gaussian noise of
+    // `warm_step_stats` (sigma = 1e-3, five passes).
+    let count = |reps: &[(State, StepReport)]| -> (usize, usize) {
+        let solves = reps.iter().map(|(_, r)| r.sqp.active_set_solves);
+        (solves.clone().sum(), solves.max().unwrap_or(0))
+    };
+    let (solves, _) = count(&loops(1, ControllerSettings::default(), 0.0));
+    assert!(
+        solves < 233,
+        "N=1: {solves} active-set solves (plain update: 233)"
+    );
+    let noisy: Vec<(State, StepReport)> = gaussian_loops(1, ControllerSettings::default(), 1e-3)
+        .into_iter()
+        .filter(|(k, _, _)| *k > 0)
+        .map(|(_, x, r)| (x, r))
+        .collect();
+    let (solves, _) = count(&noisy);
+    assert!(
+        solves < 1824,
+        "N=1, sigma = 1e-3: {solves} active-set solves (plain update: 1824)"
+    );
+    // (b) A row predicted active at the end of the horizon that should not be turns the
+    // multipliers of its face negative along the saturated stretch before it; the plain update
+    // dropped the whole stretch and took it back one stage per update (the slowest warm step of
+    // the N = 5 loops: 11 solves). At the first update only the latest-stage negative row
+    // leaves.
+    let (_, most) = count(&loops(5, ControllerSettings::default(), 0.0));
+    assert!(
+        most <= 8,
+        "N=5: a warm step took {most} active-set solves (plain update: 11)"
+    );
+}

@@ -367,6 +367,9 @@ pub struct SqpReport {
     pub elastic_qps: usize,
     /// Iterations whose step came from the active-set QP ([`SqpSettings::active_set_qp`]).
     pub active_set_qps: usize,
+    /// Clarabel solves of the active-set QP (one factorization each): its first solve in every
+    /// iteration that tries it, and every update of its active set.
+    pub active_set_solves: usize,
     /// Scaled KKT residual at the returned iterate.
     pub kkt_residual: f64,
     /// Largest constraint violation at the returned iterate (multiple-shooting form).
@@ -387,6 +390,7 @@ impl SqpReport {
             qp_iterations: 0,
             elastic_qps: 0,
             active_set_qps: 0,
+            active_set_solves: 0,
             kkt_residual: f64::INFINITY,
             max_violation,
             cost,
@@ -462,6 +466,9 @@ pub struct SqpSolver {
     known_radius: [f64; 2],
     /// Whether the last solve stopped near a known minimum.
     stopped_as_duplicate: bool,
+    /// The first row of U of every stage `k < N` and its index in the screened (and the
+    /// active-set) QP, which keeps the four rows of U in order.
+    u_rows: Vec<(usize, usize)>,
     /// Steps the last solve took (iterations whose QP was solved and whose line search ended;
     /// a QP cut off by the time budget counts as an iteration, not as a step).
     steps: usize,
@@ -554,6 +561,14 @@ impl SqpSolver {
         // a shortcut: if it needs many interior-point iterations, the full QP is solved instead
         screened.qp.settings.max_iter = screened.qp.settings.max_iter.min(SCREENED_MAX_ITERATIONS);
         let mut active_qp = ActiveSet::new(&screened, lay.n_eq);
+        let u_rows = (0..lay.m)
+            .filter_map(|k| lay.stage_rows(k).0)
+            .map(|u0| {
+                let i0 = screened.rows.partition_point(|&r| r < u0);
+                debug_assert!((0..4).all(|j| screened.rows[i0 + j] == u0 + j));
+                (u0, i0)
+            })
+            .collect();
         let (mut qp, mut eqp) = (qp, eqp);
         let qp_deadline = QpDeadline::new();
         qp.cappable();
@@ -627,6 +642,7 @@ impl SqpSolver {
             known_minima: Vec::new(),
             known_radius: [0.0; 2],
             stopped_as_duplicate: false,
+            u_rows,
             steps: 0,
             evaluated: None,
             z_shift: vec![0.0; rows],
@@ -927,6 +943,7 @@ impl SqpSolver {
             qp_iterations: 0,
             elastic_qps: 0,
             active_set_qps: 0,
+            active_set_solves: 0,
             kkt_residual: f64::INFINITY,
             max_violation: f64::INFINITY,
             cost: f64::INFINITY,
@@ -1288,7 +1305,7 @@ impl SqpSolver {
                 }
                 _ => return Shortcut::Missed,
             }
-            match self.check_active_set() {
+            match self.check_active_set(update == 0) {
                 ActiveSetCheck::Kkt => return Shortcut::Taken,
                 ActiveSetCheck::Update if update < ACTIVE_SET_UPDATES => {
                     if self.out_of_time(start) {
@@ -1348,6 +1365,7 @@ impl SqpSolver {
         self.active_qp.fill_from(&self.qp, &self.screened);
         let (outcome, iterations) = solve_qp(&mut self.active_qp.qp);
         report.qp_iterations += iterations;
+        report.active_set_solves += 1;
         outcome
     }
 
@@ -1355,9 +1373,12 @@ impl SqpSolver {
     /// [`SqpSolver::solve_active_set`]). If they fail only by the sign of active multipliers or
     /// by violated screened rows, the active set is updated as a primal-dual active-set method
     /// does (rows with a negative multiplier leave, violated rows enter) and `Update` returned;
-    /// a violated omitted row, an inaccurate solve or an unchanged set give `Fail`. Uses `ad`
-    /// as scratch.
-    fn check_active_set(&mut self) -> ActiveSetCheck {
+    /// a violated omitted row, an inaccurate solve or an unchanged set give `Fail`. Two
+    /// departures from the plain method, both for the wheel-speed set U along a saturated
+    /// stretch of the horizon: where the step leaves U beyond a vertex only the more violated of
+    /// the two rows enters, and at the `first` update of a QP only the latest-stage row with a
+    /// negative multiplier leaves. Uses `ad` as scratch.
+    fn check_active_set(&mut self, first: bool) -> ActiveSetCheck {
         let Some(solver) = self.active_qp.qp.solver.as_ref() else {
             return ActiveSetCheck::Fail;
         };
@@ -1372,6 +1393,40 @@ impl SqpSolver {
             }
         }
         let n_eq = self.lay.n_eq;
+        // one face of U per input enters at a time: where the step leaves U beyond a vertex
+        // (two of its four rows violated, neither active) only the more violated row enters; the
+        // other is taken as checked, and enters at the next update if it is still violated
+        // (entering both pins the input to the vertex: along the Section VI loops at N = 5 the
+        // wrong guess 9 of 13 times, the less violated row leaving at the next update)
+        for &(u0, i0) in &self.u_rows {
+            let mut entering: Option<usize> = None;
+            for (r, i) in (u0..u0 + 4).zip(i0..i0 + 4) {
+                if self.active_qp.active[i] || self.ad[r] <= 0.0 {
+                    continue;
+                }
+                match entering {
+                    Some(b) if self.ad[b] >= self.ad[r] => self.ad[r] = f64::NEG_INFINITY,
+                    Some(b) => {
+                        self.ad[b] = f64::NEG_INFINITY;
+                        entering = Some(r);
+                    }
+                    None => entering = Some(r),
+                }
+            }
+        }
+        // at the first update only the latest-stage row with a negative multiplier leaves: the
+        // prediction (the shifted multipliers) is least reliable at the end of the horizon, and
+        // one row predicted active there that should not be turns the multipliers of its face
+        // negative along the whole saturated stretch before it (N = 5: the stretch left and
+        // came back one stage per update, 4 updates where dropping that row was right); if that
+        // was not it, the next update drops every negative row
+        let leaving = if first {
+            (n_eq..self.screened.rows.len())
+                .rev()
+                .find(|&i| self.active_qp.active[i] && z[i] < 0.0)
+        } else {
+            None
+        };
         let mut kkt = true;
         let mut changed = false;
         for (i, &r) in self.screened.rows.iter().enumerate() {
@@ -1383,8 +1438,10 @@ impl SqpSolver {
                 if active && z[i] < 0.0 {
                     // a negative multiplier: the row leaves the active set
                     kkt = false;
-                    changed = true;
-                    self.active_qp.active[i] = false;
+                    if leaving.is_none_or(|l| l == i) {
+                        changed = true;
+                        self.active_qp.active[i] = false;
+                    }
                 }
                 // checked here, not below
                 self.ad[r] = f64::NEG_INFINITY;

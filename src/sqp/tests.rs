@@ -187,7 +187,7 @@ fn active_set_qp_rejects_a_wrong_active_set() {
         }
         let mut report = SqpReport::not_run(0.0, 0.0);
         let outcome = solver.solve_active_set_qp(&mut report);
-        if outcome != QpOutcome::Solved || solver.check_active_set() != ActiveSetCheck::Kkt {
+        if outcome != QpOutcome::Solved || solver.check_active_set(true) != ActiveSetCheck::Kkt {
             rejected += 1;
         }
     }

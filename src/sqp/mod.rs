@@ -1414,12 +1414,13 @@ impl SqpSolver {
                 }
             }
         }
-        // at the first update only the latest-stage row with a negative multiplier leaves: the
-        // prediction (the shifted multipliers) is least reliable at the end of the horizon, and
-        // one row predicted active there that should not be turns the multipliers of its face
-        // negative along the whole saturated stretch before it (N = 5: the stretch left and
-        // came back one stage per update, 4 updates where dropping that row was right); if that
-        // was not it, the next update drops every negative row
+        // at the first update only the latest-stage row with a negative multiplier leaves: one
+        // row predicted active at the end of a saturated stretch that should not be (a warm
+        // start's shifted multipliers are least reliable at the end of the horizon, where the
+        // shift appends a stage) turns the multipliers of its face negative along the whole
+        // stretch before it (N = 5: the plain update dropped the stretch and took it back one
+        // stage per update, 4 updates where dropping that row was right); if that was not it,
+        // the next update drops every negative row
         let leaving = if first {
             (n_eq..self.screened.rows.len())
                 .rev()

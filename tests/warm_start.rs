@@ -511,9 +511,9 @@ fn the_active_set_updates_follow_a_saturated_stretch_of_u() {
     // (a) Where a QP step leaves U beyond a vertex (two of an input's four rows violated,
     // neither active), the plain update entered both rows, pinning the input to the vertex; at
     // N = 5 that was the wrong guess 9 of 13 times (the less violated row left again at the next
-    // update). One face per input enters at a time: fewer solves along the N = 1 loops, where
-    // the other rule never acts (one stage is free), noise-free and under the Gaussian noise of
-    // `warm_step_stats` (sigma = 1e-3, five passes).
+    // update). One face per input enters at a time: fewer solves along the N = 1 loops (one
+    // free stage: there the other rule changes neither count), noise-free and under the
+    // Gaussian noise of `warm_step_stats` (sigma = 1e-3, five passes).
     let count = |reps: &[(State, StepReport)]| -> (usize, usize) {
         let solves = reps.iter().map(|(_, r)| r.sqp.active_set_solves);
         (solves.clone().sum(), solves.max().unwrap_or(0))

@@ -466,9 +466,9 @@ pub struct SqpSolver {
     known_radius: [f64; 2],
     /// Whether the last solve stopped near a known minimum.
     stopped_as_duplicate: bool,
-    /// The first row of U of every stage `k < N` and its index in the screened (and the
-    /// active-set) QP, which keeps the four rows of U in order.
-    u_rows: Vec<(usize, usize)>,
+    /// The index in the screened (and the active-set) QP of the first row of U of every stage
+    /// `k < N`; the screened QP keeps the four rows of U in order.
+    u_rows: Vec<usize>,
     /// Steps the last solve took (iterations whose QP was solved and whose line search ended;
     /// a QP cut off by the time budget counts as an iteration, not as a step).
     steps: usize,
@@ -566,7 +566,7 @@ impl SqpSolver {
             .map(|u0| {
                 let i0 = screened.rows.partition_point(|&r| r < u0);
                 debug_assert!((0..4).all(|j| screened.rows[i0 + j] == u0 + j));
-                (u0, i0)
+                i0
             })
             .collect();
         let (mut qp, mut eqp) = (qp, eqp);
@@ -1398,10 +1398,13 @@ impl SqpSolver {
         // other is taken as checked, and enters at the next update if it is still violated
         // (entering both pins the input to the vertex: along the Section VI loops at N = 5 the
         // wrong guess 9 of 13 times, the less violated row leaving at the next update)
-        for &(u0, i0) in &self.u_rows {
+        for &i0 in &self.u_rows {
             let mut entering: Option<usize> = None;
-            for (r, i) in (u0..u0 + 4).zip(i0..i0 + 4) {
-                if self.active_qp.active[i] || self.ad[r] <= 0.0 {
+            for (&r, &active) in self.screened.rows[i0..i0 + 4]
+                .iter()
+                .zip(&self.active_qp.active[i0..i0 + 4])
+            {
+                if active || self.ad[r] <= 0.0 {
                     continue;
                 }
                 match entering {

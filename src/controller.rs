@@ -1147,7 +1147,10 @@ impl Controller {
             }
             // the unfinished run that is the best so far: its converged continuation replaces it
             // even if a little more expensive (it is the same local solution, now feasible to
-            // the SQP tolerance instead of only to the accept tolerance)
+            // the SQP tolerance instead of only to the accept tolerance): by the value accuracy,
+            // plus what the unfinished iterate's violation can buy to first order (the
+            // multipliers' l1 norm times the violation; an iterate 1.2e-8 off the terminal
+            // equality was 1.1e-8 relative below its minimum, tests/multistart.rs)
             let finishing_best = search.best_run == Some(run.guess);
             let rep = self.solver.run(
                 x,
@@ -1160,11 +1163,15 @@ impl Controller {
             let e = self
                 .ocp
                 .rollout_eval(x, self.solver.inputs(), &mut self.trial_x);
+            let gain = self.solver.rollout_multiplier_l1();
             let refines_best = finishing_best
                 && rep.status == SqpStatus::Converged
                 && admissible(&e, tol)
                 && search.best.as_ref().is_some_and(|b| {
-                    e.cost <= b.eval.cost + CONTINUATION_COST_SLACK * b.eval.cost.abs().max(1.0)
+                    e.cost
+                        <= b.eval.cost
+                            + CONTINUATION_COST_SLACK * b.eval.cost.abs().max(1.0)
+                            + gain * b.eval.max_violation
                 });
             if refines_best || search.better(&e) {
                 search.best = Some(Candidate::run(e, self.solver.inputs(), rep));
@@ -2097,7 +2104,8 @@ pub(crate) const CORRECTION_SMOOTHNESS: f64 = 0.5;
 /// Unfinished multistart runs whose (multiple-shooting) violation is below this are continued.
 pub(crate) const UNFINISHED_MAX_VIOLATION: f64 = 1e-2;
 /// Relative cost increase allowed when the converged continuation of an unfinished best run
-/// replaces it (the value accuracy the SQP tolerances are chosen for).
+/// replaces it (the value accuracy the SQP tolerances are chosen for), besides the first-order
+/// gain of the unfinished run's violation (see `Controller::continue_unfinished`).
 pub(crate) const CONTINUATION_COST_SLACK: f64 = 1e-8;
 /// How many unfinished multistart runs are continued to full convergence.
 pub(crate) const MULTISTART_CONTINUED: usize = 3;

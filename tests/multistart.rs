@@ -94,6 +94,42 @@ fn duplicate_stop_keeps_the_values_and_saves_iterations() {
     }
 }
 
+/// An unfinished best run is replaced by its converged continuation when the run's cost lies
+/// below it by no more than its violation can buy (the multipliers times the violation), not
+/// only by the SQP's value accuracy (1e-8 relative): at this state (N = 1, the duplicate
+/// stop off) a perturbation's run stops at its cap of 10 iterations with its rollout 1.2e-8
+/// off the terminal equality (within `accept_tolerance`) and its cost 2.6e-7 (1.1e-8 relative)
+/// below the minimum's 24.2090869199; its continuation converges onto the minimum in 2
+/// iterations. A relative slack alone kept the unfinished iterate as the plan.
+#[test]
+fn an_unfinished_best_run_gives_way_to_its_converged_continuation() {
+    let x = State::new(-0.008572472519420726, 1.490932906006952, -1.814202905737628);
+    let mut costs = Vec::new();
+    for radius in [
+        0.0,
+        ControllerSettings::default().multistart_duplicate_radius,
+    ] {
+        let settings = ControllerSettings {
+            multistart_duplicate_radius: radius,
+            ..ControllerSettings::default()
+        };
+        let mut c = Controller::new(OcpSpec::paper(1), settings).unwrap();
+        let sol = c.solve(&x).unwrap();
+        assert_eq!(
+            sol.sqp.status,
+            tmpc::SqpStatus::Converged,
+            "radius {radius}: the plan is an unfinished run (cost {}, violation {:e})",
+            sol.cost,
+            sol.max_violation
+        );
+        costs.push(sol.cost);
+    }
+    assert!(
+        (costs[0] - costs[1]).abs() <= 1e-10 * costs[1],
+        "the same minimum with and without the duplicate stop: {costs:?}"
+    );
+}
+
 #[test]
 fn multistart_settings_out_of_range_are_named() {
     let bad = [

@@ -776,6 +776,19 @@ impl SqpSolver {
         self.steps
     }
 
+    /// The l1 norm of the last multipliers of the rows a rollout can violate (the terminal
+    /// equality and the inequalities; the rollout meets the dynamics): to first order the cost a
+    /// sequence can gain per unit of its rollout's largest violation.
+    pub(crate) fn rollout_multiplier_l1(&self) -> f64 {
+        let t = self.lay.terminal_row();
+        let terminal: f64 = self.z[t..t + 3].iter().map(|v| v.abs()).sum();
+        let inequalities: f64 = self.z[self.lay.n_eq..self.lay.rows()]
+            .iter()
+            .map(|v| v.abs())
+            .sum();
+        terminal + inequalities
+    }
+
     /// Whether the current iterate's inputs lie within the radius of a known minimum.
     fn near_known_minimum(&self) -> bool {
         let m = self.lay.m;

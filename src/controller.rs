@@ -106,9 +106,10 @@ pub struct ControllerSettings {
     /// state asks for a new maneuver and the shift of the previous one is no good start (4 to
     /// 9 SQP iterations at `sigma = 1e-3`, 1 or 2 from the prediction). Without noise the
     /// receding horizon asks for a new maneuver at every step too, and the prediction is the
-    /// better start there as well (noise-free Section VI loops: 1.28 / 1.52 / 1.55 / 1.67 SQP
-    /// iterations per warm step at N = 1 / 5 / 10 / 20 instead of 1.62 / 2.08 / 2.02 / 1.84,
-    /// the same closed-loop costs to 7 digits); within `accept_tolerance` the robot is
+    /// better start there as well (noise-free Section VI loops, on the build that brought it:
+    /// 1.28 / 1.52 / 1.55 / 1.67 SQP iterations per warm step at N = 1 / 5 / 10 / 20 instead
+    /// of 1.62 / 2.08 / 2.02 / 1.84, the same closed-loop costs to 7 digits); within
+    /// `accept_tolerance` the robot is
     /// parked and keeps its plan (the prediction is rounding there). Applied where the
     /// predicted plan's heading stays within [`NEAR_TARGET_HEADING`] of the target's and the
     /// plan keeps every inequality of (18), the walls of C with a slack of at least the plan's

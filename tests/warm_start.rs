@@ -507,7 +507,9 @@ fn the_near_target_start_keeps_saturating_maneuvers_off_the_iteration_tail() {
 fn the_active_set_updates_follow_a_saturated_stretch_of_u() {
     // The active-set QP's updates, counted in Clarabel solves (one factorization each); the
     // bounds are the counts of the plain primal-dual update (every negative row leaves, every
-    // violated row enters), so each part fails without its rule.
+    // violated row enters), so each part fails without its rule (measured with the wheel-speed
+    // rows' penalty only where the Hessian needs it, tests below; with it always: 233 and
+    // 1824).
     // (a) Where a QP step leaves U beyond a vertex (two of an input's four rows violated,
     // neither active), the plain update entered both rows, pinning the input to the vertex; at
     // N = 5 that was the wrong guess 9 of 13 times (the less violated row left again at the next
@@ -520,8 +522,8 @@ fn the_active_set_updates_follow_a_saturated_stretch_of_u() {
     };
     let (solves, _) = count(&loops(1, ControllerSettings::default(), 0.0));
     assert!(
-        solves < 233,
-        "N=1: {solves} active-set solves (plain update: 233)"
+        solves < 232,
+        "N=1: {solves} active-set solves (plain update: 232)"
     );
     let noisy: Vec<(State, StepReport)> = gaussian_loops(1, ControllerSettings::default(), 1e-3)
         .into_iter()
@@ -530,8 +532,8 @@ fn the_active_set_updates_follow_a_saturated_stretch_of_u() {
         .collect();
     let (solves, _) = count(&noisy);
     assert!(
-        solves < 1824,
-        "N=1, sigma = 1e-3: {solves} active-set solves (plain update: 1824)"
+        solves < 1815,
+        "N=1, sigma = 1e-3: {solves} active-set solves (plain update: 1815)"
     );
     // (b) A row predicted active at the end of the horizon that should not be turns the
     // multipliers of its face negative along the saturated stretch before it; the plain update
@@ -543,4 +545,33 @@ fn the_active_set_updates_follow_a_saturated_stretch_of_u() {
         most <= 8,
         "N=5: a warm step took {most} active-set solves (plain update: 11)"
     );
+}
+
+#[test]
+fn the_augmented_hessian_penalizes_predicted_active_wheel_speed_rows_only_where_needed() {
+    // The exact-Hessian QP adds the penalty of the linearized dynamics rows, which vanishes on
+    // the QP's feasible set; the penalty of an inequality row predicted active vanishes only
+    // where the row stays active, so a row that leaves bends the step away from the Newton step.
+    // The wheel-speed rows predicted active (the only rows active along the noise-free Section
+    // VI loops) are penalized only at a weight where the banded Cholesky finds the Hessian not
+    // positive definite without them: SQP iterations over the warm steps 258 / 284 at N = 5 /
+    // 20, against 269 / 296 with every predicted-active row penalized always. (The rows of g,
+    // X and E keep their penalty: without it a robot parked on a vertex target under offsets
+    // turned away, tests/test_campaign.py.)
+    // An omitted row (g, X, E: not in the screened QP) violated at a solution of the active-set
+    // QP that is not yet a KKT point of the screened rows does not end the updates (that
+    // solution is the step of a wrong active set): at N = 20 21 interior-point iterations over
+    // the warm steps, 34 when such a row sent the step to the interior-point screened QP.
+    for (n, most_sqp, most_ipm) in [(5, 262, usize::MAX), (20, 290, 25)] {
+        let reps = loops(n, ControllerSettings::default(), 0.0);
+        let sqp: usize = reps.iter().map(|(_, r)| r.sqp.iterations).sum();
+        let ipm: usize = reps.iter().map(|(_, r)| r.sqp.qp_iterations).sum();
+        eprintln!("N={n}: {sqp} SQP iterations, {ipm} interior-point iterations");
+        assert!(
+            sqp <= most_sqp && ipm <= most_ipm,
+            "N={n}: {sqp} SQP iterations (both penalties always: N = 5 269, N = 20 296), \
+             {ipm} interior-point iterations (ending the updates at any violated omitted row: \
+             N = 20 34)"
+        );
+    }
 }

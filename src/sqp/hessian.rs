@@ -127,9 +127,12 @@ impl SqpSolver {
                     }
                 }
             }
-            // inequality rows predicted active
+            // inequality rows predicted active (if they are penalized)
             let pat = &self.qp.a_pat;
             for &row in &self.aug_rows {
+                if !self.aug_ineq && self.screened.kept[row] {
+                    continue;
+                }
                 let (s0, s1) = self.ineq_slots[row];
                 for a in s0..s1 {
                     for b in s0..s1 {
@@ -172,24 +175,42 @@ impl SqpSolver {
 
     /// Assemble the exact Lagrangian blocks plus `shift I` (none if 0) with the penalty weight
     /// `mu` = `scale`, raised x100 between tries, at most [`AUGMENTATION_ATTEMPTS`] tries, until
-    /// the band is positive definite; that weight, or `None`.
+    /// the band is positive definite; that weight, or `None`. The penalty covers the dynamics
+    /// rows and the rows of g ∈ C, X and E predicted active (`aug_rows` outside the screened
+    /// QP); at each weight it is tried first without, then with the rows of U and D predicted
+    /// active (`aug_ineq` says which was taken). The dynamics rows' penalty vanishes on the
+    /// QP's feasible set, a predicted-active row's only where that row is active at the QP's
+    /// solution, so where one leaves, its penalty bends the step away from the Newton step:
+    /// along a saturated stretch of U rows come and go (noise-free Section VI loops, where only
+    /// U rows are ever active: 1.52 / 1.55 / 1.67 SQP iterations per warm step at N = 5 / 10 /
+    /// 20 with every row always penalized, 1.46 / 1.50 / 1.60 this way). The rows of g, X and E
+    /// keep theirs: at a target on a vertex of C the rows of g and X active at x* and the
+    /// terminal equality are linearly dependent, and without their penalty the QPs of a robot
+    /// parked there under offsets of `accept_tolerance` failed until the certified candidate
+    /// turned the robot away (`tests/test_campaign.py`).
     fn augment(&mut self, use_multipliers: bool, scale: f64, shift: f64) -> Option<f64> {
         let mut trial = scale;
         for _ in 0..AUGMENTATION_ATTEMPTS {
-            self.assemble_band(
-                |s, k| {
-                    let mut h = s.lagrangian_block(k, use_multipliers);
-                    if shift > 0.0 {
-                        for i in 0..5 {
-                            h[(i, i)] += shift;
+            for ineq in [false, true] {
+                if ineq && !self.aug_rows.iter().any(|&r| self.screened.kept[r]) {
+                    break;
+                }
+                self.aug_ineq = ineq;
+                self.assemble_band(
+                    |s, k| {
+                        let mut h = s.lagrangian_block(k, use_multipliers);
+                        if shift > 0.0 {
+                            for i in 0..5 {
+                                h[(i, i)] += shift;
+                            }
                         }
-                    }
-                    h
-                },
-                trial,
-            );
-            if self.band_is_positive_definite() {
-                return Some(trial);
+                        h
+                    },
+                    trial,
+                );
+                if self.band_is_positive_definite() {
+                    return Some(trial);
+                }
             }
             trial *= 100.0;
         }
@@ -290,6 +311,9 @@ impl SqpSolver {
                 }
             }
             for &row in &self.aug_rows {
+                if !self.aug_ineq && self.screened.kept[row] {
+                    continue;
+                }
                 let (s0, s1) = self.ineq_slots[row];
                 let h = self.cons[row];
                 for a in s0..s1 {

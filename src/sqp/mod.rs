@@ -76,9 +76,13 @@ pub enum HessianMode {
     /// Exact Hessian of the Lagrangian plus the penalty `mu/2 ||C d + c||^2` of the linearized
     /// dynamics rows. On the QP's feasible set the penalty vanishes, so the QP step is the exact
     /// Newton–SQP step whenever the penalized Hessian is positive definite (checked by a banded
-    /// Cholesky factorization, with `mu` raised up to 3 times); otherwise
-    /// the iteration falls back to the blockwise projection, and a warm run (one started from
-    /// the previous solve's multipliers) that needs the fallback more than
+    /// Cholesky factorization, at up to 3 weights `mu`); the penalty of the rows of g ∈ C, X and
+    /// E predicted active is added too, and that of the rows of U and D predicted active only at
+    /// a weight where the Hessian is not positive definite without it (a row's penalty vanishes
+    /// only where the row is active at the QP's solution: a row predicted active that leaves
+    /// biases the step). Where no weight works, the iteration falls back to the blockwise
+    /// projection, and a warm run (one started from the previous solve's multipliers) that
+    /// needs the fallback more than
     /// [`INERTIA_CORRECTION_AFTER`] times shifts the exact Hessian by `delta I` instead and
     /// takes those steps with the merit line search.
     ExactAugmented,
@@ -437,8 +441,14 @@ pub struct SqpSolver {
     inertia_corrected: bool,
     /// Slot range of every inequality row in the constraint pattern (entries are contiguous).
     ineq_slots: Vec<(usize, usize)>,
-    /// Inequality rows predicted active (positive multiplier) and added to the penalty.
+    /// Inequality rows predicted active (positive multiplier): their penalty is in the QP
+    /// Hessian (that of the rows of U and D only with `aug_ineq`).
     aug_rows: Vec<usize>,
+    /// Whether the penalty of the QP Hessian includes the rows of U and D in `aug_rows` (only at
+    /// a weight where it is not positive definite without them; the rows of g ∈ C, X and E in
+    /// `aug_rows`, the ones outside the screened QP, always are, see [`SqpSolver::augment`]).
+    /// Meaningful only while `mu > 0`.
+    aug_ineq: bool,
     /// The penalty weight used in the last QP (0 if none).
     mu: f64,
     /// Multipliers of the previous solve shifted by one stage (scratch).
@@ -634,6 +644,7 @@ impl SqpSolver {
             inertia_corrected: false,
             ineq_slots,
             aug_rows: Vec::with_capacity(rows),
+            aug_ineq: false,
             mu: 0.0,
             deadline: None,
             elastic_after_shortcut: true,
@@ -1386,9 +1397,9 @@ impl SqpSolver {
     /// [`SqpSolver::solve_active_set`]). If they fail only by the sign of active multipliers or
     /// by violated screened rows, the active set is updated as a primal-dual active-set method
     /// does (rows with a negative multiplier leave, violated rows enter) and `Update` returned;
-    /// a violated omitted row, an inaccurate solve or an unchanged set give `Fail`. Two
-    /// departures from the plain method, both for the wheel-speed set U along a saturated
-    /// stretch of the horizon: where the step leaves U beyond a vertex only the more violated of
+    /// a violated omitted row (at a KKT point of the screened rows), an inaccurate solve or an
+    /// unchanged set give `Fail`. Two departures from the plain method, both for the wheel-speed
+    /// set U along a saturated stretch of the horizon: where the step leaves U beyond a vertex only the more violated of
     /// the two rows enters, and at the `first` update of a QP only the latest-stage row with a
     /// negative multiplier leaves. Uses `ad` as scratch.
     fn check_active_set(&mut self, first: bool) -> ActiveSetCheck {
@@ -1470,8 +1481,13 @@ impl SqpSolver {
                 self.ad[r] = f64::NEG_INFINITY;
             }
         }
-        // every other row (the omitted ones, and the screened ones checked above) holds
-        if self.ad[n_eq..rows].iter().any(|&v| v > 0.0) {
+        // every other row (the omitted ones, and the screened ones checked above) holds at a
+        // KKT point of the screened rows; an omitted row violated at a solution that is not yet
+        // one says nothing about the screened QP's solution (the step of a wrong active set), so
+        // the update goes on, and the row is checked again at the next solution (N = 20: a
+        // first warm step's active set two updates from right dropped for the interior-point
+        // screened QP, 13 Clarabel iterations)
+        if kkt && self.ad[n_eq..rows].iter().any(|&v| v > 0.0) {
             return ActiveSetCheck::Fail;
         }
         match (kkt, changed) {
@@ -1482,9 +1498,9 @@ impl SqpSolver {
     }
 
     /// Copy the step and the multipliers of the solved QP (those of omitted rows are zero for
-    /// the screened QP); with the augmented Hessian, the penalty of the predicted-active rows
-    /// acts as an extra multiplier. Returns the largest QP multiplier (for the merit
-    /// parameter).
+    /// the screened QP); with the augmented Hessian, the penalty of the penalized
+    /// predicted-active rows acts as an extra multiplier. Returns the largest QP multiplier (for
+    /// the merit parameter).
     fn take_qp_solution(&mut self, used: QpUsed) -> f64 {
         let (n_vars, n_rows) = (self.lay.n, self.lay.rows());
         let qp = match used {
@@ -1526,6 +1542,9 @@ impl SqpSolver {
         };
         if self.mu > 0.0 && used != QpUsed::Elastic {
             for &row in &self.aug_rows {
+                if !self.aug_ineq && self.screened.kept[row] {
+                    continue;
+                }
                 let (s0, s1) = self.ineq_slots[row];
                 let mut ad = self.cons[row];
                 for a in s0..s1 {

@@ -529,8 +529,10 @@ pub struct StepReport {
 ///    offsets up to half of it,
 ///    `tests/disturbed_edges.rs::a_robot_parked_on_a_vertex_under_heading_offsets_stays_parked`,
 ///    carried by the turn on the spot; before, it turned by up to 0.9 rad; with offsets of norm
-///    `accept_tolerance` itself, 2 of the edges study's 30 loops at the two acute vertices below
-///    still end above 0.1, where the true position drifted past the tolerance; of the three
+///    `accept_tolerance` itself, none of the edges study's 30 loops at the two acute vertices
+///    below ends above 1e-2 since the conditional penalty of the wheel-speed rows (largest
+///    2.9e-3; before, 2 ended above 1e-2, where the true position drifted past the tolerance;
+///    README, Reliability); of the three
 ///    edges-study loops of a robot turning at a vertex that
 ///    `tests/test_campaign.py::test_vertex_targets_under_offsets_of_the_acceptance_tolerance_arrive`
 ///    replays, one, `p0:t1` N = 3 start 0, needs the truncated correction: 0.84 from x* without).

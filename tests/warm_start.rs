@@ -557,7 +557,9 @@ fn the_augmented_hessian_penalizes_predicted_active_wheel_speed_rows_only_where_
     // positive definite without them: SQP iterations over the warm steps 258 / 284 at N = 5 /
     // 20, against 269 / 296 with every predicted-active row penalized always. (The rows of g,
     // X and E keep their penalty: without it a robot parked on a vertex target under offsets
-    // turned away, tests/test_campaign.py.)
+    // turned away, tests/test_campaign.py; in this crate's tests the premises of
+    // tests/controller.rs's corner target and of the multiplier-estimate test in
+    // src/sqp/tests.rs fail then.)
     // An omitted row (g, X, E: not in the screened QP) violated at a solution of the active-set
     // QP that is not yet a KKT point of the screened rows does not end the updates (that
     // solution is the step of a wrong active set): at N = 20 21 interior-point iterations over

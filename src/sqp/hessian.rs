@@ -130,7 +130,7 @@ impl SqpSolver {
             // inequality rows predicted active (if they are penalized)
             let pat = &self.qp.a_pat;
             for &row in &self.aug_rows {
-                if !self.aug_ineq && self.screened.kept[row] {
+                if !self.aug_row_penalized(row) {
                     continue;
                 }
                 let (s0, s1) = self.ineq_slots[row];
@@ -189,10 +189,12 @@ impl SqpSolver {
     /// parked there under offsets of `accept_tolerance` failed until the certified candidate
     /// turned the robot away (`tests/test_campaign.py`).
     fn augment(&mut self, use_multipliers: bool, scale: f64, shift: f64) -> Option<f64> {
+        // with no row of U or D predicted active the second try would repeat the first
+        let input_rows = self.aug_rows.iter().any(|&r| self.screened.kept[r]);
         let mut trial = scale;
         for _ in 0..AUGMENTATION_ATTEMPTS {
             for ineq in [false, true] {
-                if ineq && !self.aug_rows.iter().any(|&r| self.screened.kept[r]) {
+                if ineq && !input_rows {
                     break;
                 }
                 self.aug_ineq = ineq;
@@ -311,7 +313,7 @@ impl SqpSolver {
                 }
             }
             for &row in &self.aug_rows {
-                if !self.aug_ineq && self.screened.kept[row] {
+                if !self.aug_row_penalized(row) {
                     continue;
                 }
                 let (s0, s1) = self.ineq_slots[row];

@@ -82,9 +82,8 @@ pub enum HessianMode {
     /// only where the row is active at the QP's solution: a row predicted active that leaves
     /// biases the step). Where no weight works, the iteration falls back to the blockwise
     /// projection, and a warm run (one started from the previous solve's multipliers) that
-    /// needs the fallback more than
-    /// [`INERTIA_CORRECTION_AFTER`] times shifts the exact Hessian by `delta I` instead and
-    /// takes those steps with the merit line search.
+    /// needs the fallback more than [`INERTIA_CORRECTION_AFTER`] times shifts the exact Hessian
+    /// by `delta I` instead and takes those steps with the merit line search.
     ExactAugmented,
 }
 
@@ -787,6 +786,13 @@ impl SqpSolver {
         self.steps
     }
 
+    /// Whether the predicted-active row `row` (of `aug_rows`) is in the penalty of the last QP
+    /// Hessian: the rows outside the screened QP (g ∈ C, X, E) always, those of U and D only
+    /// with `aug_ineq` (see [`SqpSolver::augment`]).
+    fn aug_row_penalized(&self, row: usize) -> bool {
+        self.aug_ineq || !self.screened.kept[row]
+    }
+
     /// The l1 norm of the last multipliers of the rows a rollout can violate (the terminal
     /// equality and the inequalities; the rollout meets the dynamics): to first order the cost a
     /// sequence can gain per unit of its rollout's largest violation.
@@ -1399,9 +1405,9 @@ impl SqpSolver {
     /// does (rows with a negative multiplier leave, violated rows enter) and `Update` returned;
     /// a violated omitted row (at a KKT point of the screened rows), an inaccurate solve or an
     /// unchanged set give `Fail`. Two departures from the plain method, both for the wheel-speed
-    /// set U along a saturated stretch of the horizon: where the step leaves U beyond a vertex only the more violated of
-    /// the two rows enters, and at the `first` update of a QP only the latest-stage row with a
-    /// negative multiplier leaves. Uses `ad` as scratch.
+    /// set U along a saturated stretch of the horizon: where the step leaves U beyond a vertex
+    /// only the more violated of the two rows enters, and at the `first` update of a QP only the
+    /// latest-stage row with a negative multiplier leaves. Uses `ad` as scratch.
     fn check_active_set(&mut self, first: bool) -> ActiveSetCheck {
         let Some(solver) = self.active_qp.qp.solver.as_ref() else {
             return ActiveSetCheck::Fail;
@@ -1542,7 +1548,7 @@ impl SqpSolver {
         };
         if self.mu > 0.0 && used != QpUsed::Elastic {
             for &row in &self.aug_rows {
-                if !self.aug_ineq && self.screened.kept[row] {
+                if !self.aug_row_penalized(row) {
                     continue;
                 }
                 let (s0, s1) = self.ineq_slots[row];

@@ -2179,6 +2179,70 @@ fn lemma2(ocp: &Ocp, x: &State) -> Result<Vec<Maneuver>> {
 mod tests {
     use super::*;
 
+    /// The SQP's feasibility correction along noisy closed loops (state noise of 1e-2, the
+    /// disturbance that makes every step a re-anchored, non-nominal one): a controller with it
+    /// and one without, both fed the states of the first one's loop, take the same steps
+    /// (paths, values within the SQP's value accuracy, inputs within the state tolerance's
+    /// size) in fewer SQP iterations.
+    #[test]
+    fn the_feasibility_correction_saves_qps_along_noisy_loops_and_changes_no_step() {
+        for n in [1, 5] {
+            let mut with =
+                Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+            let mut without =
+                Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
+            without.solver.set_feasibility_correction(false);
+            let mut seed = 0x5eed_u64;
+            let mut normal = move || {
+                // Box–Muller on a 64-bit LCG
+                let mut uniform = || {
+                    seed = seed
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
+                    ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+                };
+                let (a, b) = (uniform(), uniform());
+                (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
+            };
+            let (mut its_with, mut its_without, mut worst_v, mut worst_u) =
+                (0, 0, 0.0_f64, 0.0_f64);
+            for x0 in [
+                State::new(-1.5, 1.5, std::f64::consts::FRAC_PI_2),
+                State::new(-1.5, -1.5, std::f64::consts::PI),
+                State::new(1.5, -1.5, 0.0),
+            ] {
+                with.reset();
+                without.reset();
+                let mut x = x0;
+                for k in 0..60 {
+                    let a = with.step_report(&x).unwrap();
+                    let b = without.step_report(&x).unwrap();
+                    assert_eq!(a.path, b.path, "N = {n}, step {k} from {x:?}");
+                    if k > 0 {
+                        its_with += a.sqp.iterations;
+                        its_without += b.sqp.iterations;
+                    }
+                    worst_v = worst_v.max((a.value - b.value).abs() / b.value.abs().max(1.0));
+                    worst_u = worst_u.max((a.input - b.input).amax());
+                    x = with.ocp().model().f(&x, &a.input);
+                    x += State::new(1e-2 * normal(), 1e-2 * normal(), 1e-2 * normal());
+                    let p = with.ocp().workspace().nearest_point(&x.xy());
+                    x[0] = p[0];
+                    x[1] = p[1];
+                }
+            }
+            assert!(
+                its_with + 3 <= its_without,
+                "N = {n}: {its_with} SQP iterations with the correction, {its_without} without"
+            );
+            assert!(
+                worst_v <= 1e-8,
+                "N = {n}: values differ by {worst_v:e} relative"
+            );
+            assert!(worst_u <= 1e-6, "N = {n}: inputs differ by {worst_u:e}");
+        }
+    }
+
     #[test]
     fn a_cold_solve_uses_at_most_as_many_threads_as_the_machine_runs() {
         let settings = ControllerSettings {

@@ -37,7 +37,11 @@
 //! # Termination
 //! Converged when the scaled stationarity `||∇J + A^T z||_inf / max(1, ||∇J||_inf)` and the
 //! complementarity are below [`SqpSettings::kkt_tolerance`] and the constraint violation is below
-//! [`SqpSettings::feasibility_tolerance`]. Otherwise the status says why it stopped.
+//! [`SqpSettings::feasibility_tolerance`]. Otherwise the status says why it stopped. A warm
+//! run whose iterate meets the KKT tolerance but misses only the feasibility one (by the
+//! second-order defects of its last step) first tries the feasibility correction: the inputs
+//! rolled out and the terminal inputs put back on `x*`, taken if the corrected iterate passes
+//! both tests with the same multipliers (then one QP fewer), else undone exactly.
 //!
 //! # Allocation
 //! All buffers and the four Clarabel solvers (full, elastic, screened and active-set) are
@@ -45,6 +49,7 @@
 //! kept), so a solve does not allocate in the SQP loop.
 
 mod constraints;
+mod correction;
 mod hessian;
 mod layout;
 mod merit;
@@ -181,9 +186,10 @@ pub struct SqpSettings {
     /// active-set updates, and at every interior-point iteration of a QP (Clarabel's
     /// termination callback): a step overruns it by at most one interior-point iteration or
     /// active-set solve, the line search of that SQP iteration (usually one or two merit
-    /// evaluations), the rollouts of the candidates and the terminal repairs (of the shift
-    /// and of the cut-off iterate: at most twice `TERMINAL_CORRECTIONS` = 3 Gauss–Newton
-    /// steps with their rollouts each) and, where a waiting candidate is applied without any
+    /// evaluations) or the feasibility correction of a warm run (two Gauss–Newton steps with
+    /// their rollouts and two evaluations), the rollouts of the candidates and the terminal
+    /// repairs (of the shift and of the cut-off iterate: at most twice `TERMINAL_CORRECTIONS` =
+    /// 3 Gauss–Newton steps with their rollouts each) and, where a waiting candidate is applied without any
     /// SQP step, the prompt guesses (the maneuvers from the measured state and at most 19
     /// rollouts, see [`crate::Controller`]). Must be at least 1 ns.
     pub time_budget: Option<Duration>,
@@ -484,6 +490,14 @@ pub struct SqpSolver {
     /// The cost at the iterate, if the line search's full step already evaluated it with
     /// derivatives (see [`SqpSolver::full_step_evaluated`]): the next iteration's evaluation.
     evaluated: Option<f64>,
+    /// Scratch of the feasibility correction ([`correction`]): the corrected inputs, their
+    /// rollout, and the iterate before it.
+    corr_inputs: Vec<Input>,
+    corr_states: Vec<State>,
+    w_saved: Vec<f64>,
+    /// Whether warm runs try the feasibility correction (see
+    /// [`SqpSolver::set_feasibility_correction`]).
+    feasibility_correction: bool,
 }
 
 /// Which QP gave the step.
@@ -655,6 +669,10 @@ impl SqpSolver {
             u_rows,
             steps: 0,
             evaluated: None,
+            corr_inputs: vec![Input::zeros(); m],
+            corr_states: vec![State::zeros(); m + 1],
+            w_saved: vec![0.0; lay.n],
+            feasibility_correction: true,
             z_shift: vec![0.0; rows],
             have_solved: false,
             z_corr: vec![0.0; rows],
@@ -765,6 +783,14 @@ impl SqpSolver {
     /// if certified ([`crate::ControllerSettings::warm_full_steps`]).
     pub(crate) fn set_full_warm_steps(&mut self, on: bool) {
         self.full_warm_steps = on;
+    }
+
+    /// Whether a warm run (one with warm multipliers) may end with the feasibility correction
+    /// instead of one more QP (default true; see [`correction`]). Off only to compare against
+    /// the runs without it.
+    #[cfg(test)]
+    pub(crate) fn set_feasibility_correction(&mut self, on: bool) {
+        self.feasibility_correction = on;
     }
 
     /// Stop a solve (unfinished, [`SqpStatus::IterationLimit`]) as soon as its inputs lie within
@@ -1024,6 +1050,22 @@ impl SqpSolver {
             if let Some(status) = self.stop(&report, max_iterations, start) {
                 report.status = status;
                 break;
+            }
+            // a warm iterate stationary to tolerance that misses only the feasibility tolerance
+            // (by the defects of the last step): the correction instead of one more QP
+            if warm_multipliers
+                && self.feasibility_correction
+                && report.iterations > 0
+                && report.kkt_residual <= self.settings.kkt_tolerance
+                && viol <= correction::CORRECTION_MAX_VIOLATION
+            {
+                if let Some(c) = self.correct_feasibility(exact) {
+                    report.cost = c.cost;
+                    report.max_violation = c.max_violation;
+                    report.kkt_residual = c.kkt_residual;
+                    report.status = SqpStatus::Converged;
+                    break;
+                }
             }
             if report.iterations > 0 && self.near_known_minimum() {
                 // a duplicate of a minimum found before: the run stops unfinished (the report

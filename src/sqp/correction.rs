@@ -1,0 +1,81 @@
+//! The feasibility correction of a stationary iterate: where an SQP iterate already meets the
+//! KKT tolerance with the last QP's multipliers and misses only the feasibility tolerance, by
+//! the second-order defects of the dynamics (6) that the last full step left (a step of size
+//! `|d|` leaves defects of order `|d|^2`), the inputs are rolled out from `x_0` and the four
+//! terminal inputs corrected onto `x*` (the Gauss–Newton steps of [`Ocp::correct_terminal`]);
+//! if the corrected iterate passes both tolerances with the same multipliers, it is a KKT
+//! point to tolerance and the solve ends there, without the QP that would otherwise only
+//! remove those defects. Otherwise the iterate is restored exactly (so the solve goes on as
+//! without the correction).
+//!
+//! [`Ocp::correct_terminal`]: crate::ocp::Ocp::correct_terminal
+
+use super::SqpSolver;
+
+/// The largest constraint violation at which the correction is tried (above it the defects are
+/// not those of a converging Newton step, and the next QP is needed anyway). In traces of the
+/// noisy N = 1 loops of Section VI the corrections taken started from 1.6e-9 to 3.1e-9.
+pub(super) const CORRECTION_MAX_VIOLATION: f64 = 1e-6;
+
+/// Gauss–Newton steps of the terminal correction: the miss it removes is at most
+/// [`CORRECTION_MAX_VIOLATION`], from where Gauss–Newton converges quadratically (the terminal
+/// repair of the controller's shift, which starts from misses up to the state noise, takes 3).
+const CORRECTION_STEPS: usize = 2;
+
+/// The outcome of [`SqpSolver::correct_feasibility`].
+pub(super) struct Corrected {
+    /// Cost at the corrected iterate.
+    pub(super) cost: f64,
+    /// Its constraint violation and KKT residual (the last QP's multipliers).
+    pub(super) max_violation: f64,
+    pub(super) kkt_residual: f64,
+}
+
+impl SqpSolver {
+    /// Try the feasibility correction at the current (evaluated) iterate. On success the
+    /// corrected iterate is the current one, evaluated with derivatives, and meets
+    /// [`super::SqpSettings::kkt_tolerance`] and
+    /// [`super::SqpSettings::feasibility_tolerance`]; `None` if the terminal correction does
+    /// not reach `x*` or the corrected iterate fails a tolerance: the iterate and its
+    /// evaluation are then those before the call.
+    pub(super) fn correct_feasibility(&mut self, exact: bool) -> Option<Corrected> {
+        let m = self.lay.m;
+        for k in 0..m {
+            self.corr_inputs[k] = self.lay.input(&self.w, k);
+        }
+        if !self.ocp.correct_terminal(
+            &self.x0,
+            &mut self.corr_inputs,
+            &mut self.corr_states,
+            CORRECTION_STEPS,
+        ) {
+            return None;
+        }
+        self.w_saved.copy_from_slice(&self.w);
+        // x_0 is the measured state and x_M stays on x*: both rows hold as before
+        for k in 0..m {
+            let (xi, ui) = (self.lay.x(k), self.lay.u(k));
+            if k > 0 {
+                self.w[xi..xi + 3].copy_from_slice(self.corr_states[k].as_slice());
+            }
+            self.w[ui..ui + 2].copy_from_slice(self.corr_inputs[k].as_slice());
+        }
+        let cost = self.evaluate(true, exact);
+        let max_violation = self.violation();
+        let kkt_residual = self.kkt_residual();
+        if max_violation <= self.settings.feasibility_tolerance
+            && kkt_residual <= self.settings.kkt_tolerance
+            && cost.is_finite()
+        {
+            return Some(Corrected {
+                cost,
+                max_violation,
+                kkt_residual,
+            });
+        }
+        self.w.copy_from_slice(&self.w_saved);
+        self.evaluate(true, exact);
+        self.kkt_residual();
+        None
+    }
+}

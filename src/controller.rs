@@ -2206,6 +2206,7 @@ mod tests {
             };
             let (mut its_with, mut its_without, mut worst_v, mut worst_u) =
                 (0, 0, 0.0_f64, 0.0_f64);
+            let mut corrected = 0;
             for x0 in [
                 State::new(-1.5, 1.5, std::f64::consts::FRAC_PI_2),
                 State::new(-1.5, -1.5, std::f64::consts::PI),
@@ -2218,9 +2219,11 @@ mod tests {
                     let a = with.step_report(&x).unwrap();
                     let b = without.step_report(&x).unwrap();
                     assert_eq!(a.path, b.path, "N = {n}, step {k} from {x:?}");
+                    assert!(!b.sqp.feasibility_corrected);
                     if k > 0 {
                         its_with += a.sqp.iterations;
                         its_without += b.sqp.iterations;
+                        corrected += usize::from(a.sqp.feasibility_corrected);
                     }
                     worst_v = worst_v.max((a.value - b.value).abs() / b.value.abs().max(1.0));
                     worst_u = worst_u.max((a.input - b.input).amax());
@@ -2231,6 +2234,9 @@ mod tests {
                     x[1] = p[1];
                 }
             }
+            // measured: 9 / 6 steps corrected at N = 1 / 5, 448 / 439 SQP iterations against
+            // 457 / 445, values within 4e-15 relative, inputs within 8e-9
+            assert!(corrected >= 3, "N = {n}: {corrected} steps corrected");
             assert!(
                 its_with + 3 <= its_without,
                 "N = {n}: {its_with} SQP iterations with the correction, {its_without} without"

@@ -1,12 +1,13 @@
-//! The feasibility correction of a stationary iterate: where an SQP iterate already meets the
-//! KKT tolerance with the last QP's multipliers and misses only the feasibility tolerance, by
-//! the second-order defects of the dynamics (6) that the last full step left (a step of size
-//! `|d|` leaves defects of order `|d|^2`), the inputs are rolled out from `x_0` and the four
-//! terminal inputs corrected onto `x*` (the Gauss–Newton steps of [`Ocp::correct_terminal`]);
-//! if the corrected iterate passes both tolerances with the same multipliers, it is a KKT
-//! point to tolerance and the solve ends there, without the QP that would otherwise only
-//! remove those defects. Otherwise the iterate is restored exactly (so the solve goes on as
-//! without the correction).
+//! The feasibility correction of a stationary iterate: where a warm SQP iterate already meets
+//! the KKT tolerance with the last QP's multipliers and misses the feasibility tolerance by at
+//! most [`CORRECTION_MAX_VIOLATION`] (along the loops of Section VI: the second-order defects
+//! of the dynamics (6) that its last full step left, a step of size `|d|` leaving defects of
+//! order `|d|^2`), the inputs are rolled out from the measured `x_0` and the four terminal
+//! inputs corrected onto `x*` (the Gauss–Newton steps of [`Ocp::correct_terminal`]). If the
+//! corrected iterate passes both tolerances with the same multipliers, it is a KKT point to
+//! tolerance and the solve ends there, without the QP that would otherwise remove those
+//! defects. Otherwise the iterate and its evaluation are restored exactly, and the solve goes
+//! on with the same iterates as without the correction (only later in time).
 //!
 //! [`Ocp::correct_terminal`]: crate::ocp::Ocp::correct_terminal
 
@@ -14,7 +15,8 @@ use super::SqpSolver;
 
 /// The largest constraint violation at which the correction is tried (above it the defects are
 /// not those of a converging Newton step, and the next QP is needed anyway). In traces of the
-/// noisy N = 1 loops of Section VI the corrections taken started from 1.6e-9 to 3.1e-9.
+/// noisy N = 1 and N = 5 loops of Section VI the corrections taken started from violations
+/// of about 1e-9 to 3e-9.
 pub(super) const CORRECTION_MAX_VIOLATION: f64 = 1e-6;
 
 /// Gauss–Newton steps of the terminal correction: the miss it removes is at most
@@ -52,7 +54,8 @@ impl SqpSolver {
             return None;
         }
         self.w_saved.copy_from_slice(&self.w);
-        // x_0 is the measured state and x_M stays on x*: both rows hold as before
+        // x_0 and x_M keep their values: the start and terminal rows are unchanged (where they
+        // are violated, the corrected iterate fails the test and is undone)
         for k in 0..m {
             let (xi, ui) = (self.lay.x(k), self.lay.u(k));
             if k > 0 {

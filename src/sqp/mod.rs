@@ -38,10 +38,12 @@
 //! Converged when the scaled stationarity `||∇J + A^T z||_inf / max(1, ||∇J||_inf)` and the
 //! complementarity are below [`SqpSettings::kkt_tolerance`] and the constraint violation is below
 //! [`SqpSettings::feasibility_tolerance`]. Otherwise the status says why it stopped. A warm
-//! run whose iterate meets the KKT tolerance but misses only the feasibility one (by the
-//! second-order defects of its last step) first tries the feasibility correction: the inputs
-//! rolled out and the terminal inputs put back on `x*`, taken if the corrected iterate passes
-//! both tests with the same multipliers (then one QP fewer), else undone exactly.
+//! run whose iterate meets the KKT tolerance but misses the feasibility one by at most 1e-6
+//! (along the loops of Section VI: the second-order defects of the dynamics its last full step
+//! left) first tries the feasibility correction: the inputs rolled out and the terminal inputs
+//! put back on `x*`, taken if the corrected iterate passes both tests with the same multipliers
+//! (then one QP fewer, [`SqpReport::feasibility_corrected`]), else undone exactly (the same
+//! iterates follow).
 //!
 //! # Allocation
 //! All buffers and the four Clarabel solvers (full, elastic, screened and active-set) are
@@ -186,8 +188,10 @@ pub struct SqpSettings {
     /// active-set updates, and at every interior-point iteration of a QP (Clarabel's
     /// termination callback): a step overruns it by at most one interior-point iteration or
     /// active-set solve, the line search of that SQP iteration (usually one or two merit
-    /// evaluations) or the feasibility correction of a warm run (two Gauss–Newton steps with
-    /// their rollouts and two evaluations), the rollouts of the candidates and the terminal
+    /// evaluations) or the feasibility correction of a warm run (up to three rollouts, two
+    /// Jacobians of the terminal steps, two evaluations with their KKT residuals) followed,
+    /// where it is undone, by that iteration's QP (up to one interior-point iteration or
+    /// active-set solve), the rollouts of the candidates and the terminal
     /// repairs (of the shift and of the cut-off iterate: at most twice `TERMINAL_CORRECTIONS` =
     /// 3 Gauss–Newton steps with their rollouts each) and, where a waiting candidate is applied without any
     /// SQP step, the prompt guesses (the maneuvers from the measured state and at most 19
@@ -379,6 +383,10 @@ pub struct SqpReport {
     /// Clarabel solves of the active-set QP (one factorization each): its first solve in every
     /// iteration that tries it, and every update of its active set.
     pub active_set_solves: usize,
+    /// Whether the run converged by the feasibility correction (a warm run whose iterate met
+    /// the KKT tolerance and missed only the feasibility tolerance: its inputs rolled out and
+    /// its terminal inputs put back on `x*`, without one more QP; see the module docs).
+    pub feasibility_corrected: bool,
     /// Scaled KKT residual at the returned iterate.
     pub kkt_residual: f64,
     /// Largest constraint violation at the returned iterate (multiple-shooting form).
@@ -400,6 +408,7 @@ impl SqpReport {
             elastic_qps: 0,
             active_set_qps: 0,
             active_set_solves: 0,
+            feasibility_corrected: false,
             kkt_residual: f64::INFINITY,
             max_violation,
             cost,
@@ -1000,6 +1009,7 @@ impl SqpSolver {
             elastic_qps: 0,
             active_set_qps: 0,
             active_set_solves: 0,
+            feasibility_corrected: false,
             kkt_residual: f64::INFINITY,
             max_violation: f64::INFINITY,
             cost: f64::INFINITY,
@@ -1063,6 +1073,7 @@ impl SqpSolver {
                     report.cost = c.cost;
                     report.max_violation = c.max_violation;
                     report.kkt_residual = c.kkt_residual;
+                    report.feasibility_corrected = true;
                     report.status = SqpStatus::Converged;
                     break;
                 }

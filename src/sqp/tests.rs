@@ -668,3 +668,49 @@ fn estimated_multipliers_are_those_of_a_converged_solve_without_active_rows() {
         );
     }
 }
+
+/// A feasibility correction that fails its test (here at iterates one QP step from disturbed
+/// plans, whose KKT residual is far above the tolerance) leaves the iterate and everything its
+/// evaluation wrote as they were, bit for bit, so the run goes on as without the attempt.
+#[test]
+fn a_rejected_feasibility_correction_restores_the_iterate_bit_for_bit() {
+    for n in [1, 5] {
+        let ocp = Ocp::new(OcpSpec::paper(n)).unwrap();
+        let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
+        let exact = solver.exact_hessian();
+        let mut written = 0;
+        for (x0, inputs, states) in loop_plans(n, 1e-3) {
+            // one iteration: the returned iterate is evaluated, with the QP's multipliers
+            let rep = solver.run(&x0, &inputs, Some(&states), 1, WarmMultipliers::Zero);
+            if rep.iterations == 0 {
+                continue;
+            }
+            let snapshot = |s: &SqpSolver| {
+                (
+                    s.w.clone(),
+                    s.cons.clone(),
+                    s.grad.clone(),
+                    s.w_trial.clone(),
+                    s.qp.a_slots.clone(),
+                    s.z.clone(),
+                    format!("{:?}", s.stages),
+                )
+            };
+            let before = snapshot(&solver);
+            assert!(solver.correct_feasibility(exact).is_none());
+            assert!(snapshot(&solver) == before, "N = {n} from {x0:?}");
+            // whether the attempt got as far as writing the corrected iterate (its terminal
+            // correction reached x*)
+            let mut ys = vec![State::zeros(); ocp.steps() + 1];
+            let e = ocp.rollout_eval(&solver.x0, &solver.corr_inputs, &mut ys);
+            written += usize::from(
+                (ys[ocp.steps()] - *ocp.target()).amax() <= 1e-12 && e.cost.is_finite(),
+            );
+        }
+        // measured: 116 / 110 of the 120 iterates at N = 1 / 5
+        assert!(
+            written >= 50,
+            "N = {n}: only {written} corrections written and undone"
+        );
+    }
+}

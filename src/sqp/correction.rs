@@ -35,12 +35,12 @@ pub(super) struct Corrected {
 
 impl SqpSolver {
     /// Try the feasibility correction at the current (evaluated) iterate. On success the
-    /// corrected iterate is the current one, evaluated with derivatives, and meets
-    /// [`super::SqpSettings::kkt_tolerance`] and
+    /// corrected iterate is the current one, evaluated with first derivatives (no Hessians: it
+    /// ends the run), and meets [`super::SqpSettings::kkt_tolerance`] and
     /// [`super::SqpSettings::feasibility_tolerance`]; `None` if the terminal correction does
     /// not reach `x*` or the corrected iterate fails a tolerance: the iterate and its
     /// evaluation are then those before the call.
-    pub(super) fn correct_feasibility(&mut self, exact: bool) -> Option<Corrected> {
+    pub(super) fn correct_feasibility(&mut self) -> Option<Corrected> {
         let m = self.lay.m;
         for k in 0..m {
             self.corr_inputs[k] = self.lay.input(&self.w, k);
@@ -63,7 +63,11 @@ impl SqpSolver {
             }
             self.w[ui..ui + 2].copy_from_slice(self.corr_inputs[k].as_slice());
         }
-        let cost = self.evaluate(true, exact);
+        // the evaluation of the iterate is kept aside (an undone correction swaps it back), and
+        // the corrected iterate is evaluated to first order only: the KKT test reads the
+        // gradient and the Jacobians, which the Hessians do not change
+        self.swap_evaluation();
+        let cost = self.evaluate(true, false);
         let max_violation = self.violation();
         let kkt_residual = self.kkt_residual();
         if max_violation <= self.settings.feasibility_tolerance
@@ -77,8 +81,17 @@ impl SqpSolver {
             });
         }
         self.w.copy_from_slice(&self.w_saved);
-        self.evaluate(true, exact);
+        self.swap_evaluation();
+        // the constraint slots and the residual scratch as the iterate's evaluation left them
         self.kkt_residual();
         None
+    }
+
+    /// Swap the evaluation (constraint values, gradient, stage derivatives) with the one kept
+    /// aside for the feasibility correction.
+    fn swap_evaluation(&mut self) {
+        std::mem::swap(&mut self.cons, &mut self.corr_cons);
+        std::mem::swap(&mut self.grad, &mut self.corr_grad);
+        std::mem::swap(&mut self.stages, &mut self.corr_stages);
     }
 }

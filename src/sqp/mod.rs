@@ -500,10 +500,14 @@ pub struct SqpSolver {
     /// derivatives (see [`SqpSolver::full_step_evaluated`]): the next iteration's evaluation.
     evaluated: Option<f64>,
     /// Scratch of the feasibility correction ([`correction`]): the corrected inputs, their
-    /// rollout, and the iterate before it.
+    /// rollout, the iterate before it and that iterate's evaluation (constraint values,
+    /// gradient, stage derivatives) while the corrected one is tested.
     corr_inputs: Vec<Input>,
     corr_states: Vec<State>,
     w_saved: Vec<f64>,
+    corr_cons: Vec<f64>,
+    corr_grad: Vec<f64>,
+    corr_stages: Vec<StageEval>,
     /// Whether warm runs try the feasibility correction (see
     /// [`SqpSolver::set_feasibility_correction`]).
     feasibility_correction: bool,
@@ -681,6 +685,9 @@ impl SqpSolver {
             corr_inputs: vec![Input::zeros(); m],
             corr_states: vec![State::zeros(); m + 1],
             w_saved: vec![0.0; lay.n],
+            corr_cons: vec![0.0; rows],
+            corr_grad: vec![0.0; lay.n],
+            corr_stages: vec![zero_eval; m],
             feasibility_correction: true,
             z_shift: vec![0.0; rows],
             have_solved: false,
@@ -1069,7 +1076,7 @@ impl SqpSolver {
                 && report.kkt_residual <= self.settings.kkt_tolerance
                 && viol <= correction::CORRECTION_MAX_VIOLATION
             {
-                if let Some(c) = self.correct_feasibility(exact) {
+                if let Some(c) = self.correct_feasibility() {
                     report.cost = c.cost;
                     report.max_violation = c.max_violation;
                     report.kkt_residual = c.kkt_residual;

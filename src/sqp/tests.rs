@@ -677,7 +677,6 @@ fn a_rejected_feasibility_correction_restores_the_iterate_bit_for_bit() {
     for n in [1, 5] {
         let ocp = Ocp::new(OcpSpec::paper(n)).unwrap();
         let mut solver = SqpSolver::new(&ocp, SqpSettings::default()).unwrap();
-        let exact = solver.exact_hessian();
         let mut written = 0;
         for (x0, inputs, states) in loop_plans(n, 1e-3) {
             // one iteration: the returned iterate is evaluated, with the QP's multipliers
@@ -697,7 +696,7 @@ fn a_rejected_feasibility_correction_restores_the_iterate_bit_for_bit() {
                 )
             };
             let before = snapshot(&solver);
-            assert!(solver.correct_feasibility(exact).is_none());
+            assert!(solver.correct_feasibility().is_none());
             assert!(snapshot(&solver) == before, "N = {n} from {x0:?}");
             // whether the attempt got as far as writing the corrected iterate (its terminal
             // correction reached x*)

@@ -303,6 +303,30 @@ def test_solve_shapes_and_values(ctrl5: tmpc.Controller) -> None:
     )
 
 
+def test_step_info_says_when_the_feasibility_correction_ended_the_sqp() -> None:
+    """Under state noise of 1e-2 (seeded) some warm steps' SQP runs end with the feasibility
+    correction instead of one more QP: converged, and their plans are applied like any other."""
+    rng = np.random.default_rng(7)
+    corrected, steps = 0, 0
+    for horizon in (1, 5):
+        c = controller(horizon)
+        for x0 in STARTS:
+            c.reset()
+            x = x0.copy()
+            for _ in range(40):
+                u = c.step(x)
+                info = c.last_step
+                assert info is not None and isinstance(info.feasibility_corrected, bool)
+                if info.feasibility_corrected:
+                    assert info.status == "converged" and info.iterations >= 1
+                    corrected += 1
+                steps += 1
+                x = tmpc.discretize(x, u, DT) + rng.normal(0.0, 1e-2, 3)
+                x[:2] = np.clip(x[:2], -2.0, 2.0)
+    # measured: 17 of 240 steps
+    assert corrected >= 2, f"{corrected} of {steps} steps ended with the correction"
+
+
 def test_step_last_step_and_reset() -> None:
     c = controller(1)
     assert c.last_step is None
@@ -328,6 +352,7 @@ def test_step_last_step_and_reset() -> None:
         assert isinstance(getattr(info, name), float), name
     for name in ("iterations", "qp_iterations"):
         assert isinstance(getattr(info, name), int), name
+    assert info.feasibility_corrected is False  # a cold step
     assert info.status in (
         "converged",
         "iteration_limit",

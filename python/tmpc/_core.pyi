@@ -207,6 +207,10 @@ class StepInfo:
     @property
     def qp_iterations(self) -> int: ...
     @property
+    def feasibility_corrected(self) -> bool:
+        """Whether this step's SQP run converged by the feasibility correction (its inputs rolled
+        out and the terminal inputs put back on ``x*`` instead of one more QP)."""
+    @property
     def kkt_residual(self) -> float: ...
     @property
     def max_violation(self) -> float: ...

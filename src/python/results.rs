@@ -138,6 +138,10 @@ pub struct PyStepInfo {
     pub(super) iterations: usize,
     /// QP (Clarabel) iterations of this step.
     pub(super) qp_iterations: usize,
+    /// Whether this step's SQP run converged by the feasibility correction: stationary to
+    /// tolerance and off only by the defects of its last step, its inputs rolled out and its
+    /// terminal inputs put back on ``x*`` instead of one more QP.
+    pub(super) feasibility_corrected: bool,
     /// Scaled KKT residual of this step's SQP run.
     pub(super) kkt_residual: f64,
     /// Largest constraint violation of the applied sequence (rollout).
@@ -165,6 +169,7 @@ impl PyStepInfo {
             status: r.sqp.status.as_str().to_string(),
             iterations: r.sqp.iterations,
             qp_iterations: r.sqp.qp_iterations,
+            feasibility_corrected: r.sqp.feasibility_corrected,
             kkt_residual: r.sqp.kkt_residual,
             max_violation: r.max_violation,
             solve_time: r.solve_time.as_secs_f64(),
@@ -198,6 +203,7 @@ impl PyStepInfo {
         d.set_item("status", &self.status)?;
         d.set_item("iterations", self.iterations)?;
         d.set_item("qp_iterations", self.qp_iterations)?;
+        d.set_item("feasibility_corrected", self.feasibility_corrected)?;
         d.set_item("kkt_residual", self.kkt_residual)?;
         d.set_item("max_violation", self.max_violation)?;
         d.set_item("solve_time", self.solve_time)?;
@@ -220,6 +226,7 @@ impl PyStepInfo {
             status: field(state, "status")?.extract()?,
             iterations: field(state, "iterations")?.extract()?,
             qp_iterations: field(state, "qp_iterations")?.extract()?,
+            feasibility_corrected: field(state, "feasibility_corrected")?.extract()?,
             kkt_residual: field(state, "kkt_residual")?.extract()?,
             max_violation: field(state, "max_violation")?.extract()?,
             solve_time: field(state, "solve_time")?.extract()?,

@@ -2192,18 +2192,7 @@ mod tests {
             let mut without =
                 Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
             without.solver.set_feasibility_correction(false);
-            let mut seed = 0x5eed_u64;
-            let mut normal = move || {
-                // Box–Muller on a 64-bit LCG
-                let mut uniform = || {
-                    seed = seed
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
-                    ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-                };
-                let (a, b) = (uniform(), uniform());
-                (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
-            };
+            let mut noise = SplitMix64::new(0x5eed);
             let (mut its_with, mut its_without, mut worst_v, mut worst_u) =
                 (0, 0, 0.0_f64, 0.0_f64);
             let mut corrected = 0;
@@ -2228,14 +2217,15 @@ mod tests {
                     worst_v = worst_v.max((a.value - b.value).abs() / b.value.abs().max(1.0));
                     worst_u = worst_u.max((a.input - b.input).amax());
                     x = with.ocp().model().f(&x, &a.input);
-                    x += State::new(1e-2 * normal(), 1e-2 * normal(), 1e-2 * normal());
+                    x += State::new(noise.normal(), noise.normal(), noise.normal()) * 1e-2;
                     let p = with.ocp().workspace().nearest_point(&x.xy());
                     x[0] = p[0];
                     x[1] = p[1];
                 }
             }
-            // measured: 9 / 6 steps corrected at N = 1 / 5, 448 / 439 SQP iterations against
-            // 457 / 445, values within 4e-15 relative, inputs within 8e-9
+            // measured (the noise of `examples/warm_step_stats.rs`, one pass): 10 / 3 steps
+            // corrected at N = 1 / 5, 430 / 433 SQP iterations against 440 / 436, values within
+            // 1.4e-15 relative, inputs within 8e-9
             assert!(corrected >= 3, "N = {n}: {corrected} steps corrected");
             assert!(
                 its_with + 3 <= its_without,

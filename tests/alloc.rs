@@ -104,37 +104,23 @@ fn warm_noisy_step_does_not_allocate() {
     }
 }
 
-/// The same for warm steps under state noise of 1e-2 (seeded), where some SQP runs end with
-/// the feasibility correction instead of one more QP (`SqpReport::feasibility_corrected`).
+/// The same for warm steps under state noise of 1e-2 (`common::normal_source`), where some SQP
+/// runs end with the feasibility correction instead of one more QP
+/// (`SqpReport::feasibility_corrected`).
 fn warm_corrected_step_does_not_allocate() {
     for n in [1usize, 5] {
         let mut c = Controller::new(OcpSpec::paper(n), ControllerSettings::default()).unwrap();
-        let mut seed = 0x5eed_u64;
-        // Gaussian of standard deviation 1e-2 (Box–Muller on a 64-bit LCG)
-        let mut noise = move || {
-            let mut uniform = || {
-                seed = seed
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                ((seed >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-            };
-            let (a, b) = (uniform(), uniform());
-            1e-2 * (-2.0 * a.ln()).sqrt() * (2.0 * std::f64::consts::PI * b).cos()
-        };
+        let mut normal = common::normal_source(0x5eed);
         let mut step = |c: &mut Controller, x: &mut State| {
             let u = c.step(x).unwrap();
             *x = c.ocp().model().f(x, &u);
-            *x += State::new(noise(), noise(), noise());
+            *x += State::new(normal(), normal(), normal()) * 1e-2;
             let p = c.ocp().workspace().nearest_point(&x.xy());
             x[0] = p[0];
             x[1] = p[1];
         };
         let (mut counted, mut corrected) = (Vec::new(), 0);
-        for x0 in [
-            State::new(-1.5, 1.5, std::f64::consts::FRAC_PI_2),
-            State::new(-1.5, -1.5, std::f64::consts::PI),
-            State::new(1.5, -1.5, 0.0),
-        ] {
+        for x0 in common::paper_starts() {
             c.reset();
             let mut x = x0;
             for _ in 0..3 {
@@ -151,7 +137,7 @@ fn warm_corrected_step_does_not_allocate() {
             counted.iter().all(|&a| a == 0),
             "N={n}: allocations per noisy warm step {counted:?}"
         );
-        // the corrections ran in counted steps (the test is not vacuous; measured 9 / 5 of 171
+        // the corrections ran in counted steps (the test is not vacuous; measured 10 / 3 of 171
         // at N = 1 / 5)
         assert!(
             corrected >= 2,

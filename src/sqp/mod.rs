@@ -189,11 +189,11 @@ pub struct SqpSettings {
     /// termination callback): a step overruns it by at most one interior-point iteration or
     /// active-set solve, the line search of that SQP iteration (usually one or two merit
     /// evaluations) or the feasibility correction of a warm run (up to three rollouts, two
-    /// Jacobians of the terminal steps, two evaluations with their KKT residuals) followed,
-    /// where it is undone, by that iteration's QP (up to one interior-point iteration or
-    /// active-set solve), the rollouts of the candidates and the terminal
-    /// repairs (of the shift and of the cut-off iterate: at most twice `TERMINAL_CORRECTIONS` =
-    /// 3 Gauss–Newton steps with their rollouts each) and, where a waiting candidate is applied without any
+    /// Jacobians of the terminal steps, one first-order evaluation and two KKT residuals)
+    /// followed, where it is undone, by that iteration's QP (up to one interior-point iteration
+    /// or active-set solve), the rollouts of the candidates and the terminal repairs (of the
+    /// shift and of the cut-off iterate: at most twice `TERMINAL_CORRECTIONS` = 3 Gauss–Newton
+    /// steps with their rollouts each) and, where a waiting candidate is applied without any
     /// SQP step, the prompt guesses (the maneuvers from the measured state and at most 19
     /// rollouts, see [`crate::Controller`]). Must be at least 1 ns.
     pub time_budget: Option<Duration>,
